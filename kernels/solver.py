@@ -1,0 +1,791 @@
+"""The ISPH projection step (method.md, paper eqs. 10-20), all of it in Taichi fields and kernels.
+
+One step, from positions r_t and velocities u_t:
+  1. neighbour list at r_t (uniform grid, cells of 2h + skin, counting sort)
+  2. rho^0 by summation (eq. 14 at r_t)
+  3. predictor: u* = u_t + (g + nu lap u) dt, r* = r_t + u* dt (eqs. 11-12)
+  4. predicted density rho* at r* (eq. 14); free surface where rho* < beta rho0
+  5. PPE (eq. 17): div(1/rho* grad p) = (rho0 - rho*)/(rho0 dt^2), Shao & Lo Laplacian,
+     solved by conjugate gradients (own implementation, persistent fields, warm start)
+  6. corrector: u_{t+1} = u* - (1/rho) grad p dt; r_{t+1} = r_t + (u_{t+1} + u_t)/2 dt (eq. 19)
+  7. next dt from eq. 20, a force criterion and a largest step.
+
+Boundary rule (the issue asks to state it): wall particles carry PPE unknowns; a dummy
+particle takes its wall particle's pressure plus the hydrostatic increment along the wall
+normal, p_d = p_w + rho0 g.(r_d - r_w).  This is a Neumann condition dp/dn = rho0 g.n, the
+one the momentum equation gives at a wall at rest; a plain copy (dp/dn = 0) would under-press
+the bed by rho0 g dx per dummy row.  To keep the PPE matrix symmetric (CG needs it) the dummy
+is eliminated from the quadratic form 1/2 sum_edges A_e (p_a - p_b)^2: an edge (i, d) becomes
+an edge (i, w(d)) with the same weight and a constant moved to the right-hand side.
+Wall particles solve the same density-invariant PPE, but their source is clipped to
+compression only (a wall pushes, it never pulls): a wall particle next to a dry patch has a
+summation density far below rho0 that is not a compression of the fluid.
+"""
+
+
+import math
+import time
+from dataclasses import dataclass, field, asdict
+
+import numpy as np
+import taichi as ti
+
+from .particles import DUMMY, FLUID, WALL, ParticleSet
+from .sph_kernel import make_taichi_kernel_funcs
+
+w_cubic, dwdr_cubic = make_taichi_kernel_funcs()
+
+
+def lattice_density(rho0, dx, h):
+    """Summation density m sum_j W_ij of a particle inside a square lattice of spacing dx:
+    the density the kernel assigns to water at rest (999.76 kg/m^3 at h = 1.2 dx, not rho0)."""
+    from .sph_kernel import w_numpy
+    k = np.arange(-4, 5)
+    r = dx * np.hypot(*np.meshgrid(k, k))
+    return float(rho0 * dx * dx * w_numpy(r, h).sum())
+
+
+class SolverError(RuntimeError):
+    """The step cannot go on (capacity overflow, NaN, escaped particles)."""
+
+
+@dataclass
+class SolverParams:
+    rho0: float = 1000.0          # kg/m^3
+    nu: float = 1.0e-6            # kinematic viscosity, m^2/s
+    g: float = 9.81               # m/s^2, acting along -y
+    h_over_dx: float = 1.2        # h = 1.2 l0 (paper)
+    beta: float = 0.97            # free surface where rho* < beta rho0
+    cg_tol: float = 1.0e-6        # relative residual |b - A p| / |b|
+    cg_max_iter: int = 1000
+    courant: float = 0.1          # eq. 20: dt <= courant l0 / V_max (paper: 0.1)
+    viscous_coef: float = 0.1     # eq. 20: dt <= viscous_coef l0^2 / nu (paper: 0.1)
+    force_coef: float = 0.25      # dt <= force_coef sqrt(h / max|a|), a = g + viscous
+    dt_max: float = 0.005         # largest step, s
+    dt: "float | None" = None     # fixed step in s; None for the adaptive step
+    fs_position_divergence: "float | None" = 1.5  # also free surface where div r < this
+    density_relaxation: float = 1.0   # alpha of the PPE source; 1 = paper's eq. 17
+    # "symmetric" (paper, eq. 7), "corrected" (B^-1 sum V (p_j - p_i) grad W everywhere) or
+    # "hybrid": symmetric, except corrected on free-surface particles
+    pressure_gradient: str = "hybrid"
+    position_update: str = "projected"    # "trapezoid" (eq. 19) or "projected" (r* + du** dt)
+    max_neighbours: int = 64      # capacity of a particle's neighbour list
+    skin_over_dx: float = 0.6     # Verlet skin of the neighbour list, in l0
+    negative_pressure: str = "keep"   # "keep" or "clip" (set p < 0 to 0 after the solve)
+    precision: str = "f64"
+
+
+@dataclass
+class StepInfo:
+    step: int
+    t: float
+    dt: float
+    cg_iterations: int
+    cg_residual: float
+    cg_converged: bool
+    n_fluid: int
+    max_speed: float
+    kinetic_energy: float
+    n_free_surface: int
+    list_rebuilds: int
+    timings: dict = field(default_factory=dict)
+
+
+@ti.data_oriented
+class ISPHSolver:
+    """Particle state and the ISPH step.  Create after ti.init (see kernels.runtime)."""
+
+    def __init__(self, particles: ParticleSet, params: SolverParams | None = None):
+        self.params = params or SolverParams()
+        prm = self.params
+        self.fp = ti.f64 if prm.precision == "f64" else ti.f32
+        self.np_fp = np.float64 if prm.precision == "f64" else np.float32
+        fp = self.fp
+        ps = particles
+        self.particles = ps
+        self.N = n = ps.n
+        self.dx = ps.dx
+        self.h_val = prm.h_over_dx * ps.dx
+        self.mass_val = prm.rho0 * ps.dx ** 2
+        self.r_list = 2.0 * self.h_val + prm.skin_over_dx * ps.dx
+        self.outlet_x = ps.outlet_x
+        self.domain = ps.domain
+
+        # grid
+        xmin, xmax, ymin, ymax = ps.domain
+        cs = self.r_list
+        self.gnx = int(math.ceil((xmax - xmin) / cs)) + 1
+        self.gny = int(math.ceil((ymax - ymin) / cs)) + 1
+        self.ncell = self.gnx * self.gny
+
+        # scalar parameters live in 0-D fields: Python attributes would freeze at compile
+        def scalar(dtype, value):
+            f = ti.field(dtype, shape=())
+            f[None] = value
+            return f
+        self.h = scalar(fp, self.h_val)
+        self.mass = scalar(fp, self.mass_val)
+        self.rho0 = scalar(fp, prm.rho0)
+        self.nu = scalar(fp, prm.nu)
+        self.gravity = scalar(fp, prm.g)
+        self.beta = scalar(fp, prm.beta)
+        self.fs_divr = scalar(fp, prm.fs_position_divergence or 0.0)
+        self.alpha = scalar(fp, prm.density_relaxation)
+        self.rho_lattice_val = lattice_density(prm.rho0, ps.dx, self.h_val)
+        self.rho_lattice = scalar(fp, self.rho_lattice_val)
+        self.eta2 = scalar(fp, (0.1 * self.h_val) ** 2)
+        self.rlist2 = scalar(fp, self.r_list ** 2)
+        self.grid_origin = ti.Vector.field(2, fp, shape=())
+        self.grid_origin[None] = [xmin, ymin]
+        self.grid_hi = ti.Vector.field(2, fp, shape=())
+        self.grid_hi[None] = [xmax, ymax]
+        self.cell_size = scalar(fp, cs)
+        self.outlet = scalar(fp, ps.outlet_x if ps.outlet_x is not None else 1e30)
+
+        # particle fields
+        vec = lambda: ti.Vector.field(2, fp, shape=n)
+        sca = lambda: ti.field(fp, shape=n)
+        self.x, self.xs, self.v, self.vs = vec(), vec(), vec(), vec()
+        self.rho, self.rho_star, self.p = sca(), sca(), sca()
+        self.c_dummy = sca()                       # p_d - p_w, hydrostatic along the normal
+        self.kind = ti.field(ti.i32, shape=n)
+        self.wall_of = ti.field(ti.i32, shape=n)
+        self.alive = ti.field(ti.i32, shape=n)     # 0 once a particle left through the outlet
+        self.free_surface = ti.field(ti.i32, shape=n)
+        self.unknown = ti.field(ti.i32, shape=n)   # carries a PPE unknown
+
+        # neighbour search
+        self.cell_count = ti.field(ti.i32, shape=self.ncell)
+        self.cell_start = ti.field(ti.i32, shape=self.ncell + 1)
+        self.pcell = ti.field(ti.i32, shape=n)
+        self.rank = ti.field(ti.i32, shape=n)
+        self.sorted_idx = ti.field(ti.i32, shape=n)
+        self.max_nbr = prm.max_neighbours
+        self.nbr_count = ti.field(ti.i32, shape=n)
+        self.nbr = ti.field(ti.i32, shape=(n, self.max_nbr))
+
+        # PPE rows: diag p_i - sum coef p_col = rhs
+        self.max_row = self.max_nbr + 48
+        self.row_count = ti.field(ti.i32, shape=n)
+        self.row_col = ti.field(ti.i32, shape=(n, self.max_row))
+        self.row_coef = ti.field(fp, shape=(n, self.max_row))
+        self.diag, self.rhs = sca(), sca()
+        self.dummy_compression = sca()   # on wall particles: sum of their dummies' rho* - rho_t
+        # CG work vectors
+        self.cg_r, self.cg_d, self.cg_q = sca(), sca(), sca()
+        self.dot_a = ti.field(ti.f64, shape=())
+        self.dot_b = ti.field(ti.f64, shape=())
+
+        # diagnostics
+        self.overflow = ti.field(ti.i32, shape=())
+        self.escaped = ti.field(ti.i32, shape=())
+        self.removed = ti.field(ti.i32, shape=())
+        self.max_disp = ti.field(fp, shape=())
+        self.max_acc = ti.field(fp, shape=())
+        self.max_speed = ti.field(fp, shape=())
+        self.kinetic = ti.field(ti.f64, shape=())
+        self.n_fluid_alive = ti.field(ti.i32, shape=())
+        self.n_fs = ti.field(ti.i32, shape=())
+
+        self.t = 0.0
+        self.step_count = 0
+        self.last_accel = prm.g
+        self.removed_total = 0
+        self.load(ps)
+
+    # ------------------------------------------------------------------ state I/O
+    def load(self, ps: ParticleSet):
+        """Copy a particle set into the fields (also used to restart)."""
+        self.x.from_numpy(ps.x.astype(self.np_fp))
+        self.xs.from_numpy(ps.x.astype(self.np_fp))
+        self.v.from_numpy(ps.v.astype(self.np_fp))
+        self.vs.from_numpy(ps.v.astype(self.np_fp))
+        self.kind.from_numpy(ps.kind.astype(np.int32))
+        self.wall_of.from_numpy(ps.wall_of.astype(np.int32))
+        c = np.zeros(ps.n)
+        d = ps.kind == DUMMY
+        # p_d = p_w + rho0 g.(r_d - r_w), g = (0, -g)  ->  rho0 g (y_w - y_d)
+        c[d] = self.params.rho0 * self.params.g * (ps.x[ps.wall_of[d], 1] - ps.x[d, 1])
+        self.c_dummy.from_numpy(c.astype(self.np_fp))
+        self.alive.from_numpy(np.ones(ps.n, dtype=np.int32))
+        p0 = ps.pressure if ps.pressure is not None else np.zeros(ps.n)
+        self.p.from_numpy(p0.astype(self.np_fp))
+        self.rho.fill(self.params.rho0)
+        self.rho_star.fill(self.params.rho0)
+        self.free_surface.fill(0)
+        self.unknown.fill(0)
+
+    def state(self) -> dict:
+        """Numpy copies of the fields a writer or a test needs."""
+        return dict(x=self.x.to_numpy().astype(np.float64), v=self.v.to_numpy().astype(np.float64),
+                    p=self.p.to_numpy().astype(np.float64),
+                    rho=self.rho_star.to_numpy().astype(np.float64),
+                    kind=self.kind.to_numpy(), alive=self.alive.to_numpy(),
+                    free_surface=self.free_surface.to_numpy())
+
+    def set_state(self, st: dict, t: float, step: int):
+        """Restore positions, velocities and pressure (checkpoint restart)."""
+        self.x.from_numpy(st["x"].astype(self.np_fp))
+        self.v.from_numpy(st["v"].astype(self.np_fp))
+        self.p.from_numpy(st["p"].astype(self.np_fp))
+        self.alive.from_numpy(st["alive"].astype(np.int32))
+        self.t, self.step_count = float(t), int(step)
+        self._copy_boundary_xs()
+
+    # ------------------------------------------------------------------ neighbour search
+    @ti.func
+    def cell_of(self, r):
+        rel = (r - self.grid_origin[None]) / self.cell_size[None]
+        return ti.cast(ti.floor(rel[0]), ti.i32), ti.cast(ti.floor(rel[1]), ti.i32)
+
+    @ti.kernel
+    def _remove_outflow(self) -> ti.i32:
+        """Open end: fluid past the outlet leaves for good (no neighbours, no unknown)."""
+        nrem = 0
+        for i in range(self.N):
+            if self.alive[i] == 1 and self.kind[i] == FLUID and self.x[i][0] > self.outlet[None]:
+                self.alive[i] = 0
+                self.v[i] = ti.Vector([0.0, 0.0])
+                self.p[i] = 0.0
+                nrem += 1
+        return nrem
+
+    @ti.kernel
+    def _bin_particles(self, pos: ti.template()):
+        for c in range(self.ncell):
+            self.cell_count[c] = 0
+        for i in range(self.N):
+            self.pcell[i] = -1
+            if self.alive[i] == 1:
+                cx, cy = self.cell_of(pos[i])
+                if cx < 0 or cx >= self.gnx or cy < 0 or cy >= self.gny or ti.math.isnan(pos[i][0]) or ti.math.isnan(pos[i][1]):
+                    self.escaped[None] += 1
+                else:
+                    c = cy * self.gnx + cx
+                    self.pcell[i] = c
+                    self.rank[i] = ti.atomic_add(self.cell_count[c], 1)
+
+    @ti.kernel
+    def _prefix_sum(self):
+        ti.loop_config(serialize=True)
+        for c in range(self.ncell):
+            self.cell_start[c + 1] = self.cell_start[c] + self.cell_count[c]
+
+    @ti.kernel
+    def _scatter_sorted(self):
+        for i in range(self.N):
+            c = self.pcell[i]
+            if c >= 0:
+                self.sorted_idx[self.cell_start[c] + self.rank[i]] = i
+
+    @ti.kernel
+    def _fill_neighbours(self, pos: ti.template()):
+        """Neighbours within 2h + skin of every particle."""
+        for i in range(self.N):
+            cnt = 0
+            if self.alive[i] == 1 and self.pcell[i] >= 0:
+                cx, cy = self.cell_of(pos[i])
+                for ox, oy in ti.ndrange((-1, 2), (-1, 2)):
+                    nx, ny = cx + ox, cy + oy
+                    if 0 <= nx < self.gnx and 0 <= ny < self.gny:
+                        c = ny * self.gnx + nx
+                        for s in range(self.cell_start[c], self.cell_start[c + 1]):
+                            j = self.sorted_idx[s]
+                            if j != i:
+                                d = pos[i] - pos[j]
+                                if d.dot(d) < self.rlist2[None]:
+                                    if cnt < self.max_nbr:
+                                        self.nbr[i, cnt] = j
+                                    else:
+                                        self.overflow[None] = 1
+                                    cnt += 1
+            self.nbr_count[i] = ti.min(cnt, self.max_nbr)
+
+    def build_neighbours(self, pos):
+        self.cell_start[0] = 0
+        self._bin_particles(pos)
+        self._prefix_sum()
+        self._scatter_sorted()
+        self._fill_neighbours(pos)
+        if self.overflow[None]:
+            self.overflow[None] = 0
+            raise SolverError(
+                f"neighbour list overflow (more than {self.max_nbr} neighbours within "
+                f"2h + skin): particles have clumped; raise max_neighbours or reduce dt")
+        if self.escaped[None]:
+            n = self.escaped[None]
+            self.escaped[None] = 0
+            raise SolverError(f"{n} particle(s) left the domain {self.domain} "
+                              f"(NaN or escaped through a wall)")
+
+    # ------------------------------------------------------------------ SPH sums
+    @ti.kernel
+    def _summation_density(self, pos: ti.template(), out: ti.template()):
+        """rho_i = sum_j m_j W_ij (eq. 14), over the neighbour list, self included."""
+        h = self.h[None]
+        for i in range(self.N):
+            if self.alive[i] == 1 and self.kind[i] != DUMMY:
+                s = w_cubic(0.0, h)
+                for k in range(self.nbr_count[i]):
+                    j = self.nbr[i, k]
+                    s += w_cubic((pos[i] - pos[j]).norm(), h)
+                out[i] = self.mass[None] * s
+
+    @ti.func
+    def rho_of(self, j, rho_field: ti.template()):
+        """Density used in pair terms: summation for fluid, rho0 for rigid wall/dummy."""
+        r = self.rho0[None]
+        if self.kind[j] == FLUID:
+            r = rho_field[j]
+        return r
+
+    @ti.kernel
+    def _predictor(self, dt: ti.f64):
+        """u* = u_t + (g + nu lap u) dt, r* = r_t + u* dt (eqs. 11-12); Shao & Lo viscosity."""
+        h, m, nu, eta2 = self.h[None], self.mass[None], self.nu[None], self.eta2[None]
+        g = ti.Vector([0.0, -self.gravity[None]])
+        for i in range(self.N):
+            if self.alive[i] == 1 and self.kind[i] == FLUID:
+                visc = ti.Vector([0.0, 0.0])
+                for k in range(self.nbr_count[i]):
+                    j = self.nbr[i, k]
+                    rij = self.x[i] - self.x[j]
+                    r = rij.norm()
+                    if r < 2.0 * h and r > 0.0:
+                        rhoi, rhoj = self.rho[i], self.rho_of(j, self.rho)
+                        # 4 m_j (mu_i + mu_j) / (rho_i + rho_j)^2 with mu = rho nu
+                        f = 4.0 * m * nu * (r * dwdr_cubic(r, h)) / ((rhoi + rhoj) * (r * r + eta2))
+                        vj = ti.Vector([0.0, 0.0])    # no slip: walls are at rest
+                        if self.kind[j] == FLUID:
+                            vj = self.v[j]
+                        visc += f * (self.v[i] - vj)
+                a = g + visc
+                ti.atomic_max(self.max_acc[None], a.norm())
+                self.vs[i] = self.v[i] + a * dt
+                self.xs[i] = self.x[i] + self.vs[i] * dt
+                ti.atomic_max(self.max_disp[None], (self.xs[i] - self.x[i]).norm())
+
+    @ti.kernel
+    def _copy_boundary_xs(self):
+        for i in range(self.N):
+            if self.kind[i] != FLUID:
+                self.xs[i] = self.x[i]
+                self.vs[i] = ti.Vector([0.0, 0.0])
+
+    @ti.kernel
+    def _classify(self):
+        """Free surface: fluid with rho* < beta rho0 (p = 0, Dirichlet).  A wall particle
+        carries an unknown while a non-free-surface fluid particle is within 2h of it and its
+        own density is not below beta rho0."""
+        h = self.h[None]
+        self.n_fs[None] = 0
+        for i in range(self.N):
+            self.unknown[i] = 0
+            self.free_surface[i] = 0
+            if self.alive[i] == 1 and self.kind[i] == FLUID:
+                # divergence of position, sum_j V_j (r_j - r_i).grad_i W_ij: 2 in the bulk in
+                # 2D, about 1 on a surface; a safeguard for a surface layer that has been
+                # pressed into the layer below (its density then reads as bulk)
+                divr = 0.0
+                vol = self.mass[None] / self.rho0[None]
+                for k in range(self.nbr_count[i]):
+                    j = self.nbr[i, k]
+                    rij = self.xs[i] - self.xs[j]
+                    r = rij.norm()
+                    if r < 2.0 * h and r > 0.0:
+                        divr += -vol * r * dwdr_cubic(r, h)
+                if self.rho_star[i] < self.beta[None] * self.rho0[None] or divr < self.fs_divr[None]:
+                    self.free_surface[i] = 1
+                    self.n_fs[None] += 1
+                else:
+                    self.unknown[i] = 1
+        for i in range(self.N):
+            if self.kind[i] == WALL:
+                wet = 0
+                for k in range(self.nbr_count[i]):
+                    j = self.nbr[i, k]
+                    if self.kind[j] == FLUID and self.free_surface[j] == 0 and self.alive[j] == 1:
+                        if (self.xs[i] - self.xs[j]).norm() < 2.0 * h:
+                            wet = 1
+                # a wall particle at the waterline has a density deficit like a free-surface
+                # particle (fluid missing from its support): it is free surface too
+                if self.rho_star[i] < self.beta[None] * self.rho0[None]:
+                    wet = 0
+                self.unknown[i] = wet
+
+    @ti.func
+    def ppe_coef(self, i, j, r):
+        """V_i m_j 8/(rho_i + rho_j)^2 (-r_ij . grad W)/(r^2 + eta^2): Shao & Lo Laplacian
+        (eq. 17) times -V_i, so that the matrix is symmetric positive definite."""
+        m = self.mass[None]
+        rs = self.rho_of(i, self.rho_star) + self.rho_of(j, self.rho_star)
+        return (m * m / self.rho0[None]) * 8.0 / (rs * rs) * \
+            (-r * dwdr_cubic(r, self.h[None])) / (r * r + self.eta2[None])
+
+    @ti.kernel
+    def _compress_dummies(self):
+        """Galerkin elimination of the dummies (p_d = p_w + c_d) sums a dummy's PPE row into
+        its wall particle's row: the wall row's source gains the dummy's compression
+        rho*_d - rho_t,d = sum_fluid m (W(r*_i - r_d) - W(r_i - r_d)) (walls do not move)."""
+        h, m = self.h[None], self.mass[None]
+        for i in range(self.N):
+            self.dummy_compression[i] = 0.0
+        for i in range(self.N):
+            if self.alive[i] == 1 and self.kind[i] == FLUID:
+                for k in range(self.nbr_count[i]):
+                    j = self.nbr[i, k]
+                    if self.kind[j] == DUMMY:
+                        dw = w_cubic((self.xs[i] - self.xs[j]).norm(), h) - \
+                            w_cubic((self.x[i] - self.x[j]).norm(), h)
+                        self.dummy_compression[self.wall_of[j]] += m * dw
+
+    @ti.kernel
+    def _assemble(self, dt: ti.f64):
+        """PPE rows: diag_i p_i - sum_col coef p_col = rhs_i."""
+        h, rho0 = self.h[None], self.rho0[None]
+        vol = self.mass[None] / rho0
+        for i in range(self.N):
+            self.row_count[i] = 0
+            self.diag[i] = 0.0
+            self.rhs[i] = 0.0
+        for i in range(self.N):
+            if self.unknown[i] == 1:
+                diag = 0.0
+                rhs = 0.0
+                cnt = 0
+                near_fs = 0
+                for k in range(self.nbr_count[i]):
+                    j = self.nbr[i, k]
+                    r = (self.xs[i] - self.xs[j]).norm()
+                    if r < 2.0 * h and self.alive[j] == 1:
+                        a = self.ppe_coef(i, j, r)
+                        col = -1
+                        if self.kind[j] == FLUID and self.free_surface[j] == 1:
+                            near_fs = 1
+                        if self.kind[j] == DUMMY:
+                            w = self.wall_of[j]
+                            if w != i:
+                                diag += a
+                                if self.unknown[w] == 1:
+                                    col = w
+                                    rhs += a * self.c_dummy[j]
+                        else:
+                            diag += a
+                            if self.unknown[j] == 1:
+                                col = j
+                        if col >= 0:
+                            if cnt < self.max_row:
+                                self.row_col[i, cnt] = col
+                                self.row_coef[i, cnt] = a
+                            else:
+                                self.overflow[None] = 1
+                            cnt += 1
+                # eq. 17 source (rho* - rho0)/(rho0 dt^2), split as the compression of this
+                # step (rho* - rho_t) plus alpha times the error carried in (rho_t - rho0);
+                # alpha = 1 is the paper's density-invariant source exactly
+                # (the carried error is measured from the lattice density, so that water at
+                # rest on a lattice has no source)
+                # Near the free surface (a free-surface particle within 2h) the density deficit
+                # is the cut kernel support, not an expansion: correcting it would pull the
+                # surface down as a spurious tension, so only compression is corrected there.
+                err = self.rho[i] - self.rho_lattice[None]
+                if near_fs == 1 or self.kind[i] == WALL:
+                    err = ti.max(err, 0.0)
+                src = ((self.rho_star[i] - self.rho[i]) + self.dummy_compression[i] +
+                       self.alpha[None] * err) / (rho0 * dt * dt)
+                if self.kind[i] == WALL:
+                    src = ti.max(src, 0.0)      # a wall pushes, it never pulls
+                self.row_count[i] = ti.min(cnt, self.max_row)
+                self.diag[i] = diag
+                self.rhs[i] = rhs + vol * src
+
+    @ti.kernel
+    def _contract_dummies(self):
+        """Rows of wall particles gain the edges of their dummies (Galerkin elimination of
+        p_d = p_w(d) + c_d from the quadratic form 1/2 sum_edges A_e (P_a - P_b)^2).
+        For an edge (i, d), row w = w(d) gets A (p_w + c_d - P_i), where P_i is p_i for an
+        unknown, 0 for a Dirichlet particle, p_w(i) + c_i for a dummy of a wet wall."""
+        h = self.h[None]
+        for i in range(self.N):
+            if self.alive[i] == 1:
+                for k in range(self.nbr_count[i]):
+                    j = self.nbr[i, k]
+                    if self.kind[j] == DUMMY:
+                        w = self.wall_of[j]
+                        r = (self.xs[i] - self.xs[j]).norm()
+                        # unknown carried by P_i, and its constant
+                        u = -1
+                        ci = 0.0
+                        if self.kind[i] == DUMMY:
+                            if self.unknown[self.wall_of[i]] == 1:
+                                u = self.wall_of[i]
+                                ci = self.c_dummy[i]
+                        elif self.unknown[i] == 1:
+                            u = i
+                        if self.unknown[w] == 1 and r < 2.0 * h and w != i and u != w and \
+                                not (self.kind[i] == DUMMY and self.wall_of[i] == w):
+                            a = self.ppe_coef(i, j, r)
+                            self.diag[w] += a
+                            self.rhs[w] += a * (ci - self.c_dummy[j])
+                            if u >= 0:
+                                s = ti.atomic_add(self.row_count[w], 1)
+                                if s < self.max_row:
+                                    self.row_col[w, s] = u
+                                    self.row_coef[w, s] = a
+                                else:
+                                    self.overflow[None] = 1
+        for i in range(self.N):
+            self.row_count[i] = ti.min(self.row_count[i], self.max_row)
+
+    # ------------------------------------------------------------------ conjugate gradients
+    @ti.kernel
+    def _matvec(self, src: ti.template(), dst: ti.template()) -> ti.f64:
+        """dst = A src on unknown rows; returns src . dst."""
+        acc = 0.0
+        for i in range(self.N):
+            if self.unknown[i] == 1:
+                s = self.diag[i] * src[i]
+                for k in range(self.row_count[i]):
+                    s -= self.row_coef[i, k] * src[self.row_col[i, k]]
+                dst[i] = s
+                acc += ti.cast(src[i] * s, ti.f64)
+            else:
+                dst[i] = 0.0
+        return acc
+
+    @ti.kernel
+    def _cg_init(self) -> ti.f64:
+        """p <- 0 off the unknowns; r = b - A p (A p is in cg_q); d = r; returns r.r."""
+        acc = 0.0
+        for i in range(self.N):
+            if self.unknown[i] == 1:
+                ri = self.rhs[i] - self.cg_q[i]
+                self.cg_r[i] = ri
+                self.cg_d[i] = ri
+                acc += ti.cast(ri * ri, ti.f64)
+            else:
+                self.cg_r[i] = 0.0
+                self.cg_d[i] = 0.0
+        return acc
+
+    @ti.kernel
+    def _zero_knowns(self):
+        for i in range(self.N):
+            if self.unknown[i] == 0:
+                self.p[i] = 0.0
+
+    @ti.kernel
+    def _dot_rhs(self) -> ti.f64:
+        acc = 0.0
+        for i in range(self.N):
+            if self.unknown[i] == 1:
+                acc += ti.cast(self.rhs[i] * self.rhs[i], ti.f64)
+        return acc
+
+    @ti.kernel
+    def _cg_update(self, alpha: ti.f64) -> ti.f64:
+        acc = 0.0
+        for i in range(self.N):
+            if self.unknown[i] == 1:
+                self.p[i] += alpha * self.cg_d[i]
+                self.cg_r[i] -= alpha * self.cg_q[i]
+                acc += ti.cast(self.cg_r[i] * self.cg_r[i], ti.f64)
+        return acc
+
+    @ti.kernel
+    def _cg_direction(self, beta: ti.f64):
+        for i in range(self.N):
+            if self.unknown[i] == 1:
+                self.cg_d[i] = self.cg_r[i] + beta * self.cg_d[i]
+
+    def solve_pressure(self, tol: float, max_iter: int):
+        """Conjugate gradients on A p = b, warm-started from the current p.
+        Returns (iterations, relative residual |r|/|b|, converged)."""
+        self._zero_knowns()
+        bb = self._dot_rhs()
+        if bb == 0.0:
+            self.p.fill(0.0)
+            return 0, 0.0, True
+        bnorm = math.sqrt(bb)
+        self._matvec(self.p, self.cg_q)
+        rr = self._cg_init()
+        it = 0
+        while math.sqrt(rr) > tol * bnorm and it < max_iter:
+            dq = self._matvec(self.cg_d, self.cg_q)
+            if not dq > 0.0:          # breakdown (or NaN): the matrix is not SPD here
+                break
+            alpha = rr / dq
+            rr_new = self._cg_update(alpha)
+            self._cg_direction(rr_new / rr)
+            rr = rr_new
+            it += 1
+        res = math.sqrt(rr) / bnorm
+        return it, res, bool(res <= tol)
+
+    def true_residual(self) -> float:
+        """|b - A p| / |b| recomputed from scratch (tests)."""
+        self._matvec(self.p, self.cg_q)
+        r = self.rhs.to_numpy() - self.cg_q.to_numpy()
+        b = self.rhs.to_numpy()
+        mask = self.unknown.to_numpy() == 1
+        return float(np.linalg.norm(r[mask]) / np.linalg.norm(b[mask]))
+
+    # ------------------------------------------------------------------ corrector
+    @ti.kernel
+    def _dummy_pressure(self, clip: ti.i32):
+        for i in range(self.N):
+            if clip == 1 and self.p[i] < 0.0:
+                self.p[i] = 0.0
+        for i in range(self.N):
+            if self.kind[i] == DUMMY:
+                w = self.wall_of[i]
+                self.p[i] = 0.0
+                if self.unknown[w] == 1:
+                    self.p[i] = self.p[w] + self.c_dummy[i]
+
+    @ti.func
+    def grad_p_symmetric(self, i):
+        """(grad p / rho)_i = sum_j m_j (p_i/rho_i^2 + p_j/rho_j^2) grad_i W_ij (paper, eq. 7)."""
+        h, m = self.h[None], self.mass[None]
+        rhoi = self.rho_star[i]
+        gp = ti.Vector([0.0, 0.0])
+        for k in range(self.nbr_count[i]):
+            j = self.nbr[i, k]
+            rij = self.xs[i] - self.xs[j]
+            r = rij.norm()
+            if r < 2.0 * h and r > 0.0 and self.alive[j] == 1:
+                rhoj = self.rho_of(j, self.rho_star)
+                gp += m * (self.p[i] / (rhoi * rhoi) + self.p[j] / (rhoj * rhoj)) * \
+                    dwdr_cubic(r, h) / r * rij
+        return gp
+
+    @ti.func
+    def grad_p_corrected(self, i):
+        """(grad p / rho0)_i = B_i^-1 sum_j V_j (p_j - p_i) grad_i W_ij / rho0, with
+        B_i = sum_j V_j (r_j - r_i) (x) grad_i W_ij (kernel gradient correction, Bonet & Lok
+        1999, as in Lind et al. 2012): exact for a linear p even where the support is cut,
+        so a free-surface particle (p = 0) feels the whole hydrostatic gradient, not half."""
+        h, rho0 = self.h[None], self.rho0[None]
+        vol = self.mass[None] / rho0
+        s = ti.Vector([0.0, 0.0])
+        B = ti.Matrix([[0.0, 0.0], [0.0, 0.0]])
+        for k in range(self.nbr_count[i]):
+            j = self.nbr[i, k]
+            rij = self.xs[i] - self.xs[j]
+            r = rij.norm()
+            if r < 2.0 * h and r > 0.0 and self.alive[j] == 1:
+                gw = dwdr_cubic(r, h) / r * rij
+                s += vol * (self.p[j] - self.p[i]) * gw
+                B += vol * (-rij).outer_product(gw)
+        det = B.determinant()
+        gp = s
+        if det > 0.25:        # too few neighbours to trust the correction: keep it plain
+            gp = B.inverse() @ s
+        return gp / rho0
+
+    @ti.kernel
+    def _corrector(self, dt: ti.f64, corrected: ti.i32, trapezoid: ti.i32):
+        """u_{t+1} = u* - (1/rho) grad p dt; r_{t+1} = r_t + (u_{t+1} + u_t)/2 dt (eq. 19)."""
+        m = self.mass[None]
+        self.max_speed[None] = 0.0
+        self.kinetic[None] = 0.0
+        self.n_fluid_alive[None] = 0
+        for i in range(self.N):
+            if self.alive[i] == 1 and self.kind[i] == FLUID:
+                gp = ti.Vector([0.0, 0.0])
+                if corrected == 1 or (corrected == 2 and self.free_surface[i] == 1):
+                    gp = self.grad_p_corrected(i)
+                else:
+                    gp = self.grad_p_symmetric(i)
+                vnew = self.vs[i] - gp * dt
+                if trapezoid == 1:     # eq. 19 as printed
+                    self.x[i] = self.x[i] + 0.5 * (vnew + self.v[i]) * dt
+                else:                  # r* + du** dt: the positions the PPE made density-invariant
+                    self.x[i] = self.x[i] + vnew * dt
+                self.v[i] = vnew
+                sp = vnew.norm()
+                ti.atomic_max(self.max_speed[None], sp)
+                self.kinetic[None] += ti.cast(0.5 * m * sp * sp, ti.f64)
+                self.n_fluid_alive[None] += 1
+
+    @ti.kernel
+    def _fluid_stats(self):
+        m = self.mass[None]
+        self.max_speed[None] = 0.0
+        self.kinetic[None] = 0.0
+        self.n_fluid_alive[None] = 0
+        for i in range(self.N):
+            if self.alive[i] == 1 and self.kind[i] == FLUID:
+                sp = self.v[i].norm()
+                ti.atomic_max(self.max_speed[None], sp)
+                self.kinetic[None] += ti.cast(0.5 * m * sp * sp, ti.f64)
+                self.n_fluid_alive[None] += 1
+
+    # ------------------------------------------------------------------ time step
+    def stable_dt(self) -> float:
+        """Eq. 20 with a force criterion and a largest step:
+        min(courant l0/V_max, viscous_coef l0^2/nu, force_coef sqrt(h/|a|max), dt_max)."""
+        prm = self.params
+        self._fluid_stats()
+        vmax = float(self.max_speed[None])
+        cands = [prm.dt_max]
+        if vmax > 0:
+            cands.append(prm.courant * self.dx / vmax)
+        if prm.nu > 0:
+            cands.append(prm.viscous_coef * self.dx ** 2 / prm.nu)
+        if self.last_accel > 0:
+            cands.append(prm.force_coef * math.sqrt(self.h_val / self.last_accel))
+        return min(cands)
+
+    def step(self, dt: float | None = None) -> StepInfo:
+        """Advance one step of length dt (default: the fixed dt, else the adaptive one)."""
+        prm = self.params
+        if dt is None:
+            dt = prm.dt if prm.dt is not None else self.stable_dt()
+        tm = {}
+        t0 = time.perf_counter()
+        if self.outlet_x is not None:
+            self.removed_total += self._remove_outflow()
+        self.build_neighbours(self.x)
+        ti.sync(); t1 = time.perf_counter(); tm["neighbours"] = t1 - t0
+
+        self._summation_density(self.x, self.rho)
+        self.max_acc[None] = 0.0
+        self.max_disp[None] = 0.0
+        self._predictor(dt)
+        ti.sync(); t2 = time.perf_counter(); tm["predictor"] = t2 - t1
+
+        rebuilds = 0
+        if self.max_disp[None] > 0.5 * prm.skin_over_dx * self.dx:
+            self.build_neighbours(self.xs)   # the list at r_t no longer covers r*
+            rebuilds = 1
+        self._summation_density(self.xs, self.rho_star)
+        self._classify()
+        ti.sync(); t3 = time.perf_counter(); tm["density"] = t3 - t2
+
+        self._compress_dummies()
+        self._assemble(dt)
+        self._contract_dummies()
+        if self.overflow[None]:
+            self.overflow[None] = 0
+            raise SolverError(f"PPE row overflow (more than {self.max_row} entries)")
+        ti.sync(); t4 = time.perf_counter(); tm["ppe_setup"] = t4 - t3
+
+        it, res, ok = self.solve_pressure(prm.cg_tol, prm.cg_max_iter)
+        ti.sync(); t5 = time.perf_counter(); tm["cg"] = t5 - t4
+
+        self._dummy_pressure(1 if prm.negative_pressure == "clip" else 0)
+        self._corrector(dt, {"symmetric": 0, "corrected": 1, "hybrid": 2}[prm.pressure_gradient],
+                        1 if prm.position_update == "trapezoid" else 0)
+        vmax = float(self.max_speed[None])
+        ti.sync(); t6 = time.perf_counter(); tm["corrector"] = t6 - t5
+
+        self.last_accel = float(self.max_acc[None])
+        self.t += dt
+        self.step_count += 1
+        return StepInfo(step=self.step_count, t=self.t, dt=dt, cg_iterations=it,
+                        cg_residual=res, cg_converged=ok,
+                        n_fluid=int(self.n_fluid_alive[None]), max_speed=vmax,
+                        kinetic_energy=float(self.kinetic[None]),
+                        n_free_surface=int(self.n_fs[None]), list_rebuilds=rebuilds,
+                        timings=tm)
