@@ -173,8 +173,14 @@ class ISPHSolver:
         self.dummy_compression = sca()   # on wall particles: sum of their dummies' rho* - rho_t
         # CG work vectors
         self.cg_r, self.cg_d, self.cg_q = sca(), sca(), sca()
-        self.dot_a = ti.field(ti.f64, shape=())
-        self.dot_b = ti.field(ti.f64, shape=())
+        self.cg_rr = ti.field(ti.f64, shape=())
+        self.cg_rr_new = ti.field(ti.f64, shape=())
+        self.cg_dq = ti.field(ti.f64, shape=())
+        self.cg_target2 = ti.field(ti.f64, shape=())
+        self.cg_cap = ti.field(ti.i32, shape=())
+        self.cg_iters = ti.field(ti.i32, shape=())
+        self.cg_done = ti.field(ti.i32, shape=())
+        self.cg_batch = 8        # CG iterations per kernel launch
 
         # diagnostics
         self.overflow = ti.field(ti.i32, shape=())
@@ -583,20 +589,43 @@ class ISPHSolver:
         return acc
 
     @ti.kernel
-    def _cg_update(self, alpha: ti.f64) -> ti.f64:
-        acc = 0.0
-        for i in range(self.N):
-            if self.unknown[i] == 1:
-                self.p[i] += alpha * self.cg_d[i]
-                self.cg_r[i] -= alpha * self.cg_q[i]
-                acc += ti.cast(self.cg_r[i] * self.cg_r[i], ti.f64)
-        return acc
-
-    @ti.kernel
-    def _cg_direction(self, beta: ti.f64):
-        for i in range(self.N):
-            if self.unknown[i] == 1:
-                self.cg_d[i] = self.cg_r[i] + beta * self.cg_d[i]
+    def _cg_iterations(self, n_iter: ti.template()):
+        """n_iter CG iterations in one launch (a launch costs ~10 us, an iteration on a
+        small problem not much more).  Top-level loops run one after the other; the scalar
+        statements between them run once.  After convergence the remaining iterations of
+        the launch do nothing."""
+        for _ in ti.static(range(n_iter)):
+            self.cg_dq[None] = 0.0
+            for i in range(self.N):
+                if self.cg_done[None] == 0 and self.unknown[i] == 1:
+                    q = self.diag[i] * self.cg_d[i]
+                    for k in range(self.row_count[i]):
+                        q -= self.row_coef[i, k] * self.cg_d[self.row_col[i, k]]
+                    self.cg_q[i] = q
+                    self.cg_dq[None] += ti.cast(self.cg_d[i] * q, ti.f64)
+            alpha = 0.0
+            if self.cg_done[None] == 0:
+                if self.cg_dq[None] > 0.0:
+                    alpha = self.cg_rr[None] / self.cg_dq[None]
+                else:
+                    self.cg_done[None] = 2          # breakdown: not SPD here
+            self.cg_rr_new[None] = 0.0
+            for i in range(self.N):
+                if self.cg_done[None] == 0 and self.unknown[i] == 1:
+                    self.p[i] += alpha * self.cg_d[i]
+                    self.cg_r[i] -= alpha * self.cg_q[i]
+                    self.cg_rr_new[None] += ti.cast(self.cg_r[i] * self.cg_r[i], ti.f64)
+            beta = 0.0
+            if self.cg_done[None] == 0:
+                beta = self.cg_rr_new[None] / self.cg_rr[None]
+                self.cg_rr[None] = self.cg_rr_new[None]
+                self.cg_iters[None] += 1
+                if self.cg_rr[None] <= self.cg_target2[None] or \
+                        self.cg_iters[None] >= self.cg_cap[None]:
+                    self.cg_done[None] = 1
+            for i in range(self.N):
+                if self.cg_done[None] == 0 and self.unknown[i] == 1:
+                    self.cg_d[i] = self.cg_r[i] + beta * self.cg_d[i]
 
     def solve_pressure(self, tol: float, max_iter: int):
         """Conjugate gradients on A p = b, warm-started from the current p.
@@ -606,20 +635,17 @@ class ISPHSolver:
         if bb == 0.0:
             self.p.fill(0.0)
             return 0, 0.0, True
-        bnorm = math.sqrt(bb)
         self._matvec(self.p, self.cg_q)
         rr = self._cg_init()
-        it = 0
-        while math.sqrt(rr) > tol * bnorm and it < max_iter:
-            dq = self._matvec(self.cg_d, self.cg_q)
-            if not dq > 0.0:          # breakdown (or NaN): the matrix is not SPD here
-                break
-            alpha = rr / dq
-            rr_new = self._cg_update(alpha)
-            self._cg_direction(rr_new / rr)
-            rr = rr_new
-            it += 1
-        res = math.sqrt(rr) / bnorm
+        self.cg_rr[None] = rr
+        self.cg_target2[None] = (tol * tol) * bb
+        self.cg_cap[None] = max_iter
+        self.cg_iters[None] = 0
+        self.cg_done[None] = 1 if rr <= tol * tol * bb else 0
+        while self.cg_done[None] == 0:
+            self._cg_iterations(self.cg_batch)
+        it = int(self.cg_iters[None])
+        res = math.sqrt(max(self.cg_rr[None], 0.0) / bb)
         return it, res, bool(res <= tol)
 
     def true_residual(self) -> float:

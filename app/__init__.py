@@ -1,0 +1,1 @@
+"""The app layer: run loop, callbacks, writers, command line, reports."""

@@ -1,0 +1,55 @@
+"""`isph bench`: per-phase time per step of the ISPH step on a dam break of the source paper's
+shape (a 4.65 m x 0.25 m column; 332 x 18 = 5,976 fluid particles at l0 = 0.014 m)."""
+from __future__ import annotations
+
+import time
+
+import numpy as np
+
+PHASES = ["neighbours", "predictor", "density", "ppe_setup", "cg", "corrector"]
+
+
+def bench_case(dx, steps, arch="cpu", threads=None, cg_tol=1e-6, warmup=5, precision="f64"):
+    from app.runner import make_solver
+    from scenes.dambreak import DamBreak
+    sc = DamBreak()
+    s = sc.resolve({"column_width": 4.65, "column_height": 0.25, "tank_length": 8.9,
+                    "tank_height": 0.3, "gauges": [], "dx": dx, "cg_tol": cg_tol,
+                    "precision": precision})
+    solver, ps, used = make_solver(sc, s, arch=arch, threads=threads)
+    for _ in range(warmup):            # compile, and let the collapse start
+        solver.step()
+    tot = {k: 0.0 for k in PHASES}
+    iters = []
+    t0 = time.perf_counter()
+    for _ in range(steps):
+        info = solver.step()
+        for k in PHASES:
+            tot[k] += info.timings.get(k, 0.0)
+        iters.append(info.cg_iterations)
+    wall = time.perf_counter() - t0
+    n_fluid = ps.count(0)
+    return dict(dx=dx, arch=used, n_fluid=n_fluid, n_total=ps.n, steps=steps,
+                ms_per_step=1e3 * wall / steps,
+                phase_ms={k: 1e3 * v / steps for k, v in tot.items()},
+                cg_iterations=float(np.mean(iters)),
+                cg_ms_per_iteration=1e3 * tot["cg"] / max(1, sum(iters)),
+                particle_steps_per_s=n_fluid * steps / wall)
+
+
+def run_bench(steps=40, arch="cpu", threads=None, sizes=None, cg_tol=1e-6):
+    sizes = sizes or [0.014, 0.007]
+    print(f"isph bench: dam break, column 4.65 m x 0.25 m, {steps} timed steps after 5 warm-up "
+          f"steps, CG tolerance {cg_tol:g}, arch {arch}")
+    rows = []
+    for dx in sizes:
+        r = bench_case(dx, steps, arch=arch, threads=threads, cg_tol=cg_tol)
+        rows.append(r)
+        print(f"\nl0 = {dx} m: {r['n_fluid']} fluid particles ({r['n_total']} with walls)")
+        print(f"  time per step      {r['ms_per_step']:8.2f} ms")
+        for k in PHASES:
+            print(f"    {k:<16} {r['phase_ms'][k]:8.2f} ms  ({100 * r['phase_ms'][k] / r['ms_per_step']:4.1f} %)")
+        print(f"  CG iterations/step {r['cg_iterations']:8.1f}")
+        print(f"  CG per iteration   {r['cg_ms_per_iteration']:8.3f} ms")
+        print(f"  particle-steps/s   {r['particle_steps_per_s']:10.3g}")
+    return 0

@@ -1,0 +1,136 @@
+"""`isph`: run scenes headless, list them, benchmark, rebuild reports."""
+from __future__ import annotations
+
+import argparse
+import os
+import sys
+
+import yaml
+
+from scenes import get_scene, scene_names
+from scenes.base import SettingError
+
+
+def parse_sets(items):
+    """--set key=value, the value read as YAML (so gauges=[0.3,0.9] is a list)."""
+    out = {}
+    for it in items or []:
+        if "=" not in it:
+            raise SettingError(f"--set expects key=value, got {it!r}")
+        k, v = it.split("=", 1)
+        try:
+            out[k.strip()] = yaml.safe_load(v)
+        except yaml.YAMLError as e:
+            raise SettingError(f"--set {k}: cannot read {v!r} as YAML ({e})")
+    return out
+
+
+def load_config(path):
+    if not path:
+        return {}
+    try:
+        with open(path) as f:
+            d = yaml.safe_load(f) or {}
+    except OSError as e:
+        raise SettingError(f"--config {path}: {e.strerror}")
+    except yaml.YAMLError as e:
+        raise SettingError(f"--config {path}: not valid YAML ({e})")
+    if not isinstance(d, dict):
+        raise SettingError(f"--config {path}: expected a mapping of settings, got {type(d).__name__}")
+    return d
+
+
+def cmd_run(a):
+    from app.runner import run_scene
+    from app.simulation import BlowUp
+    scene = get_scene(a.scene)
+    s = scene.resolve(load_config(a.config), parse_sets(a.set))
+    out = a.out or os.path.join("runs", scene.name)
+    try:
+        summary = run_scene(scene, s, out, force=a.force, arch=a.arch, threads=a.threads,
+                            quiet=a.quiet)
+    except BlowUp as e:
+        print(f"isph: the run stopped: {e}\nisph: the last good state is in "
+              f"{os.path.join(out, 'last_good.npz')}", file=sys.stderr)
+        return 3
+    print(f"wrote {out}: {summary['steps']} steps, {summary['wall_time_s']:.1f} s wall, "
+          f"{summary['particle_steps_per_s']:.3g} particle-steps/s, "
+          f"mean CG iterations {summary['mean_cg_iterations']:.1f}")
+    m = summary.get("metrics") or {}
+    for k, v in m.items():
+        if isinstance(v, (int, float)) and not isinstance(v, bool):
+            print(f"  {k}: {v:.4g}")
+    return 0
+
+
+def cmd_scenes(a):
+    from scenes.base import ENGINE_SETTINGS
+    for name in scene_names():
+        sc = get_scene(name)
+        d = sc.defaults()
+        print(f"{name}: {sc.description}")
+        if a.verbose:
+            for k, spec in sc.spec().items():
+                shared = " (shared)" if k in ENGINE_SETTINGS and k not in sc.settings else ""
+                print(f"    {k} = {d.get(k)!r}  [{spec.describe()}] {spec.help}{shared}")
+        else:
+            own = ", ".join(f"{k}={d.get(k)!r}" for k in sc.settings)
+            print(f"    settings: {own}")
+            print(f"    shared: dx={d['dx']!r}, t_end={d['t_end']!r}, ... (isph scenes -v for all)")
+    return 0
+
+
+def cmd_bench(a):
+    from app.bench import run_bench
+    return run_bench(steps=a.steps, arch=a.arch, threads=a.threads, sizes=a.dx,
+                     cg_tol=a.cg_tol)
+
+
+def cmd_report(a):
+    from app.report import rebuild_report
+    return rebuild_report(a.run_dir)
+
+
+def build_parser():
+    p = argparse.ArgumentParser(prog="isph", description="2D ISPH dam-break simulations on Taichi")
+    sub = p.add_subparsers(dest="cmd", required=True)
+    r = sub.add_parser("run", help="run a scene headless into an output folder")
+    r.add_argument("scene", help="scene name (isph scenes) or a path to a scene .py file")
+    r.add_argument("--set", action="append", metavar="KEY=VALUE", help="override a setting (YAML value)")
+    r.add_argument("--config", metavar="FILE.yaml", help="settings file")
+    r.add_argument("--out", metavar="DIR", help="output folder (default runs/SCENE)")
+    r.add_argument("--force", action="store_true", help="overwrite an output folder that holds a run")
+    r.add_argument("--arch", default="cpu", choices=["cpu", "cuda", "gpu", "vulkan"])
+    r.add_argument("--threads", type=int, default=None, help="CPU threads (default: all)")
+    r.add_argument("--quiet", action="store_true", help="no progress line")
+    r.set_defaults(fn=cmd_run)
+    sc = sub.add_parser("scenes", help="list scenes and their settings")
+    sc.add_argument("-v", "--verbose", action="store_true", help="every setting with its range")
+    sc.set_defaults(fn=cmd_scenes)
+    b = sub.add_parser("bench", help="per-phase timings of the ISPH step")
+    b.add_argument("--steps", type=int, default=40)
+    b.add_argument("--dx", type=float, action="append", help="spacings (default 0.014 and 0.007)")
+    b.add_argument("--cg-tol", type=float, default=1e-6)
+    b.add_argument("--arch", default="cpu", choices=["cpu", "cuda", "gpu", "vulkan"])
+    b.add_argument("--threads", type=int, default=None)
+    b.set_defaults(fn=cmd_bench)
+    rp = sub.add_parser("report", help="rebuild a run's report from its folder")
+    rp.add_argument("run_dir")
+    rp.set_defaults(fn=cmd_report)
+    return p
+
+
+def main(argv=None):
+    a = build_parser().parse_args(argv)
+    try:
+        return a.fn(a)
+    except SettingError as e:
+        print(f"isph: error: {e}", file=sys.stderr)
+        return 2
+    except FileExistsError as e:
+        print(f"isph: error: {e}", file=sys.stderr)
+        return 2
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,109 @@
+"""Output writers.  Every file that is not a stream is written atomically (temporary file,
+then rename), so a killed run never leaves a truncated file that reads as valid."""
+from __future__ import annotations
+
+import csv
+import io
+import json
+import os
+import tempfile
+
+import numpy as np
+import yaml
+
+
+def atomic_write_bytes(path: str, data: bytes):
+    d = os.path.dirname(os.path.abspath(path))
+    fd, tmp = tempfile.mkstemp(dir=d, prefix="." + os.path.basename(path) + ".", suffix=".tmp")
+    try:
+        with os.fdopen(fd, "wb") as f:
+            f.write(data)
+        os.replace(tmp, path)
+    except BaseException:
+        if os.path.exists(tmp):
+            os.unlink(tmp)
+        raise
+
+
+def atomic_write_text(path: str, text: str):
+    atomic_write_bytes(path, text.encode("utf-8"))
+
+
+def write_json(path: str, obj):
+    atomic_write_text(path, json.dumps(obj, indent=2, default=_jsonable) + "\n")
+
+
+def write_yaml(path: str, obj):
+    atomic_write_text(path, yaml.safe_dump(obj, sort_keys=False))
+
+
+def write_npz(path: str, **arrays):
+    buf = io.BytesIO()
+    np.savez_compressed(buf, **arrays)
+    atomic_write_bytes(path, buf.getvalue())
+
+
+def _jsonable(o):
+    if isinstance(o, (np.integer,)):
+        return int(o)
+    if isinstance(o, (np.floating,)):
+        return float(o)
+    if isinstance(o, np.ndarray):
+        return o.tolist()
+    raise TypeError(f"not JSON serialisable: {type(o)}")
+
+
+class CsvStream:
+    """A CSV written row by row and flushed, for logs that grow during a run."""
+
+    def __init__(self, path: str, columns: list, append: bool = False):
+        self.path, self.columns = path, list(columns)
+        exists = append and os.path.exists(path)
+        self.f = open(path, "a" if exists else "w", newline="")
+        self.w = csv.writer(self.f)
+        if not exists:
+            self.w.writerow(self.columns)
+        self.rows_since_flush = 0
+
+    def write(self, row: dict):
+        self.w.writerow([_fmt(row.get(c, "")) for c in self.columns])
+        self.rows_since_flush += 1
+        if self.rows_since_flush >= 50:
+            self.flush()
+
+    def flush(self):
+        self.f.flush()
+        self.rows_since_flush = 0
+
+    def close(self):
+        self.f.close()
+
+
+def _fmt(v):
+    if isinstance(v, float):
+        return repr(v) if np.isfinite(v) else "nan"
+    return v
+
+
+def read_csv(path: str) -> dict:
+    """A CSV with a header as {column: numpy array}."""
+    with open(path) as f:
+        r = csv.reader(f)
+        header = next(r)
+        rows = [row for row in r if len(row) == len(header)]
+    out = {}
+    for k, col in zip(header, zip(*rows) if rows else [[] for _ in header]):
+        try:
+            out[k] = np.array([float(v) for v in col])
+        except ValueError:
+            out[k] = np.array(col)
+    return out
+
+
+def snapshot_arrays(state: dict, t: float) -> dict:
+    """The snapshot contract: t, x, y, u, v, p, rho, kind (0 fluid, 1 wall, 2 dummy),
+    free_surface, alive."""
+    return dict(t=np.float64(t), x=state["x"][:, 0], y=state["x"][:, 1],
+                u=state["v"][:, 0], v=state["v"][:, 1], p=state["p"], rho=state["rho"],
+                kind=state["kind"].astype(np.int8), free_surface=state["free_surface"].astype(np.int8),
+                alive=state["alive"].astype(np.int8))

@@ -1,0 +1,43 @@
+"""Figures (matplotlib, Agg backend: no display needed)."""
+from __future__ import annotations
+
+import io
+
+import matplotlib
+matplotlib.use("Agg")
+import matplotlib.pyplot as plt  # noqa: E402
+import numpy as np  # noqa: E402
+
+from app.output import atomic_write_bytes  # noqa: E402
+
+
+def save_figure(fig, path):
+    buf = io.BytesIO()
+    fig.savefig(buf, format="png", dpi=120, bbox_inches="tight")
+    plt.close(fig)
+    atomic_write_bytes(path, buf.getvalue())
+
+
+def plot_pressure(state, path, title="", outlines=(), field="p", xlim=None, ylim=None):
+    """Particles coloured by pressure [Pa] with a colour bar; walls grey, dummies light."""
+    x, kind, alive = state["x"], state["kind"], state["alive"] == 1
+    fl = (kind == 0) & alive
+    span = np.ptp(x[:, 0]) / max(np.ptp(x[:, 1]), 1e-9)
+    fig, ax = plt.subplots(figsize=(min(16, max(6, 3 * span)), 4.5))
+    ax.scatter(x[kind == 2, 0], x[kind == 2, 1], s=1, c="0.8", lw=0)
+    ax.scatter(x[kind == 1, 0], x[kind == 1, 1], s=2, c="0.4", lw=0)
+    sc = ax.scatter(x[fl, 0], x[fl, 1], s=3, c=state[field][fl], cmap="viridis", lw=0)
+    cb = fig.colorbar(sc, ax=ax)
+    cb.set_label("pressure [Pa]" if field == "p" else field)
+    for o in outlines:
+        o = np.asarray(o)
+        ax.plot(o[:, 0], o[:, 1], "k-", lw=0.6)
+    ax.set_aspect("equal")
+    ax.set_xlabel("x [m]")
+    ax.set_ylabel("y [m]")
+    if xlim:
+        ax.set_xlim(*xlim)
+    if ylim:
+        ax.set_ylim(*ylim)
+    ax.set_title(title)
+    save_figure(fig, path)

@@ -1,0 +1,119 @@
+"""The run loop: a small Simulation that owns the solver, the stop time and callbacks on
+schedules (Oceananigans style).  The solver knows nothing about output."""
+from __future__ import annotations
+
+import math
+import time
+
+
+class IterationInterval:
+    """Fires every n steps (and at step 0)."""
+
+    def __init__(self, n: int):
+        self.n = max(1, int(n))
+
+    def __call__(self, sim) -> bool:
+        return sim.solver.step_count % self.n == 0
+
+
+class TimeInterval:
+    """Fires at the first step at or after each multiple of `interval` of simulated time."""
+
+    def __init__(self, interval: float, start: float = 0.0):
+        self.interval = float(interval)
+        self.next = float(start)
+
+    def __call__(self, sim) -> bool:
+        if sim.solver.t + 1e-12 >= self.next:
+            # the next multiple strictly after t
+            k = math.floor((sim.solver.t + 1e-12) / self.interval) + 1
+            self.next = k * self.interval
+            return True
+        return False
+
+
+class WallTimeInterval:
+    """Fires every `seconds` of wall-clock time."""
+
+    def __init__(self, seconds: float):
+        self.seconds = float(seconds)
+        self.last = time.perf_counter()
+
+    def __call__(self, sim) -> bool:
+        now = time.perf_counter()
+        if now - self.last >= self.seconds:
+            self.last = now
+            return True
+        return False
+
+
+class BlowUp(RuntimeError):
+    """The run stopped on a diagnostic (NaN, escaped particles, CG failures)."""
+
+
+class Simulation:
+    """Steps the solver to stop_time, calling each callback when its schedule fires.
+
+    callbacks: {name: (callable(sim), schedule)}; `finalizers` run once at the end (also
+    after a blow-up, so the last good state is kept)."""
+
+    def __init__(self, solver, stop_time: float, max_cg_failures: int = 10):
+        self.solver = solver
+        self.stop_time = float(stop_time)
+        self.callbacks: dict = {}
+        self.finalizers: list = []
+        self.last_info = None
+        self.max_cg_failures = max_cg_failures
+        self.cg_failures_in_row = 0
+        self.cg_failures_total = 0
+        self.wall_start = None
+        self.wall_time = 0.0
+        self.stop_reason = None
+        self.stop_requested = False
+
+    def add_callback(self, name, fn, schedule):
+        self.callbacks[name] = (fn, schedule)
+
+    def _fire(self):
+        for fn, schedule in list(self.callbacks.values()):
+            if schedule(self):
+                fn(self)
+
+    def check_health(self, info):
+        """NaN checker and CG watchdog: raise BlowUp with a diagnostic."""
+        if not math.isfinite(info.max_speed) or not math.isfinite(info.cg_residual):
+            raise BlowUp(f"NaN at step {info.step}, t = {info.t:.6g} s "
+                         f"(max speed {info.max_speed}, CG residual {info.cg_residual})")
+        if not info.cg_converged:
+            self.cg_failures_in_row += 1
+            self.cg_failures_total += 1
+            if self.cg_failures_in_row >= self.max_cg_failures:
+                raise BlowUp(f"CG did not converge for {self.cg_failures_in_row} steps in a row "
+                             f"(last residual {info.cg_residual:.3g} after "
+                             f"{info.cg_iterations} iterations) at t = {info.t:.6g} s")
+        else:
+            self.cg_failures_in_row = 0
+
+    def run(self):
+        from kernels.solver import SolverError
+        self.wall_start = time.perf_counter() - self.wall_time
+        try:
+            if self.solver.step_count == 0:
+                self._fire()
+            while self.solver.t < self.stop_time - 1e-12 and not self.stop_requested:
+                try:
+                    info = self.solver.step()
+                except SolverError as e:
+                    raise BlowUp(f"step {self.solver.step_count + 1}, t = {self.solver.t:.6g} s: {e}")
+                self.check_health(info)
+                self.last_info = info
+                self.wall_time = time.perf_counter() - self.wall_start
+                self._fire()
+            self.stop_reason = "interrupted" if self.stop_requested else "finished"
+        except BlowUp as e:
+            self.stop_reason = f"blow-up: {e}"
+            raise
+        finally:
+            self.wall_time = time.perf_counter() - self.wall_start
+            for fn in self.finalizers:
+                fn(self)

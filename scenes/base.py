@@ -1,0 +1,224 @@
+"""Scenes: settings with a checked specification, and the hooks a scene module provides.
+
+A scene is one module with a `Scene` subclass and a YAML file of defaults beside it.  Hooks
+(PySPH style): `create_particles(s)` builds the ParticleSet from the resolved settings;
+`gauges(s)` names the x positions of water-level gauges; `bed_elevation(s, x)`;
+`probes(s, state)` returns scalars sampled during a run (e.g. the surge front);
+`metrics(s, run)` compares a finished run with experiments; `report(s, run_dir)` writes
+extra report files.  Scenes import no Taichi.
+"""
+from __future__ import annotations
+
+import copy
+import math
+import os
+
+import numpy as np
+import yaml
+
+
+class SettingError(ValueError):
+    """A bad setting: the message names it and the allowed range."""
+
+
+def _is_number(v):
+    return isinstance(v, (int, float)) and not isinstance(v, bool)
+
+
+class Spec:
+    """One setting: its type, range and meaning.
+
+    kind: 'float', 'int', 'str', 'bool', 'floats' (a list of numbers)."""
+
+    def __init__(self, kind, help, min=None, max=None, choices=None, nullable=False,
+                 exclusive_min=False):
+        self.kind, self.help = kind, help
+        self.min, self.max, self.choices = min, max, choices
+        self.nullable, self.exclusive_min = nullable, exclusive_min
+
+    def describe(self):
+        parts = [self.kind + (" or null" if self.nullable else "")]
+        if self.choices:
+            parts.append("one of " + ", ".join(map(str, self.choices)))
+        if self.min is not None or self.max is not None:
+            lo = "-inf" if self.min is None else repr(self.min)
+            hi = "inf" if self.max is None else repr(self.max)
+            parts.append(f"{'(' if self.exclusive_min else '['}{lo}, {hi}]")
+        return " ".join(parts)
+
+    def check(self, name, v):
+        if v is None:
+            if self.nullable:
+                return None
+            raise SettingError(f"setting '{name}' may not be null (allowed: {self.describe()})")
+        if self.kind == "float":
+            if not _is_number(v):
+                raise SettingError(f"setting '{name}' must be a number, got {v!r} "
+                                   f"(allowed: {self.describe()})")
+            v = float(v)
+            self._range(name, v)
+        elif self.kind == "int":
+            if not (isinstance(v, int) and not isinstance(v, bool)):
+                raise SettingError(f"setting '{name}' must be an integer, got {v!r} "
+                                   f"(allowed: {self.describe()})")
+            self._range(name, v)
+        elif self.kind == "str":
+            if not isinstance(v, str):
+                raise SettingError(f"setting '{name}' must be a string, got {v!r}")
+            if self.choices and v not in self.choices:
+                raise SettingError(f"setting '{name}' must be one of {self.choices}, got {v!r}")
+        elif self.kind == "bool":
+            if not isinstance(v, bool):
+                raise SettingError(f"setting '{name}' must be true or false, got {v!r}")
+        elif self.kind == "floats":
+            if not isinstance(v, (list, tuple)) or not all(_is_number(x) for x in v):
+                raise SettingError(f"setting '{name}' must be a list of numbers, got {v!r}")
+            v = [float(x) for x in v]
+            for x in v:
+                self._range(name, x)
+        return v
+
+    def _range(self, name, v):
+        if isinstance(v, float) and not math.isfinite(v):
+            raise SettingError(f"setting '{name}' must be finite, got {v}")
+        bad = (self.min is not None and (v < self.min or (self.exclusive_min and v == self.min))) \
+            or (self.max is not None and v > self.max)
+        if bad:
+            raise SettingError(f"setting '{name}' = {v} is out of range "
+                               f"(allowed: {self.describe()})")
+
+
+# Settings every scene shares (names fixed by the engine issue; outside scripts use them)
+ENGINE_SETTINGS = {
+    "dx": Spec("float", "initial particle spacing l0 [m]", min=0.0, max=1.0, exclusive_min=True),
+    "h_over_dx": Spec("float", "smoothing length h / l0", min=1.0, max=2.0),
+    "dt": Spec("float", "fixed time step [s]; null for the adaptive step of eq. 20",
+               min=0.0, max=0.1, exclusive_min=True, nullable=True),
+    "courant": Spec("float", "eq. 20 coefficient: dt <= courant l0 / V_max", min=0.0, max=0.5,
+                    exclusive_min=True),
+    "viscous_coef": Spec("float", "eq. 20 coefficient: dt <= viscous_coef l0^2 / nu",
+                         min=0.0, max=0.5, exclusive_min=True),
+    "dt_max": Spec("float", "largest adaptive step [s]", min=0.0, max=0.1, exclusive_min=True),
+    "cg_tol": Spec("float", "CG relative residual tolerance", min=1e-14, max=1e-1),
+    "cg_max_iter": Spec("int", "CG iteration cap per step", min=1, max=100000),
+    "beta": Spec("float", "free surface where rho* < beta rho0", min=0.5, max=0.9999),
+    "fs_position_divergence": Spec(
+        "float", "also free surface where div r < this (2 in the bulk); null disables",
+        min=0.0, max=2.0, nullable=True),
+    "density_relaxation": Spec("float", "alpha of the PPE source: 1 is eq. 17 exactly",
+                               min=0.0, max=1.0),
+    "pressure_gradient": Spec("str", "pressure gradient form",
+                              choices=["symmetric", "corrected", "hybrid"]),
+    "position_update": Spec("str", "eq. 19 trapezoid or the projected positions",
+                            choices=["trapezoid", "projected"]),
+    "nu": Spec("float", "kinematic viscosity [m^2/s]", min=0.0, max=1.0),
+    "t_end": Spec("float", "simulated time [s]", min=0.0, max=1e4, exclusive_min=True),
+    "output_interval": Spec("float", "simulated time between snapshots [s]", min=0.0,
+                            max=1e4, exclusive_min=True),
+    "gauge_interval": Spec("float", "simulated time between gauge samples [s]", min=0.0,
+                           max=1e4, exclusive_min=True),
+    "log_every": Spec("int", "write log.csv every n steps", min=1, max=1000000),
+    "precision": Spec("str", "floating point precision of the state and solve",
+                      choices=["f64", "f32"]),
+    "n_dummy": Spec("int", "dummy rows outside each wall row", min=1, max=4),
+    "max_neighbours": Spec("int", "neighbour list capacity per particle", min=16, max=512),
+}
+
+ENGINE_DEFAULTS = {
+    "dx": 0.01, "h_over_dx": 1.2, "dt": None, "courant": 0.1, "viscous_coef": 0.1,
+    "dt_max": 0.002, "cg_tol": 1e-6, "cg_max_iter": 2000, "beta": 0.97,
+    "fs_position_divergence": 1.5, "density_relaxation": 1.0, "pressure_gradient": "hybrid",
+    "position_update": "trapezoid", "nu": 1.0e-6, "t_end": 1.0, "output_interval": 0.1,
+    "gauge_interval": 0.01, "log_every": 1, "precision": "f64", "n_dummy": 2,
+    "max_neighbours": 64,
+}
+
+# the SolverParams fields the engine settings map to
+SOLVER_KEYS = ["h_over_dx", "dt", "courant", "viscous_coef", "dt_max", "cg_tol", "cg_max_iter",
+               "beta", "fs_position_divergence", "density_relaxation", "pressure_gradient",
+               "position_update", "nu", "precision", "max_neighbours"]
+
+
+class Scene:
+    """Base class of a scene.  Subclasses set `name`, `description`, `settings` (their own
+    Specs) and implement create_particles; the other hooks are optional."""
+
+    name = "scene"
+    description = ""
+    settings: dict = {}
+    defaults_file = None     # YAML beside the module (set by subclasses)
+
+    # ---------------------------------------------------------------- settings
+    def spec(self) -> dict:
+        out = dict(ENGINE_SETTINGS)
+        out.update(self.settings)
+        return out
+
+    def defaults(self) -> dict:
+        d = dict(ENGINE_DEFAULTS)
+        if self.defaults_file:
+            with open(self.defaults_file) as f:
+                d.update(yaml.safe_load(f) or {})
+        return d
+
+    def resolve(self, *overrides: dict) -> dict:
+        """Defaults, then each override in turn; every key checked against the spec."""
+        spec = self.spec()
+        s = self.defaults()
+        for ov in overrides:
+            for k, v in (ov or {}).items():
+                if k not in spec:
+                    raise SettingError(
+                        f"unknown setting '{k}' for scene '{self.name}' "
+                        f"(known: {', '.join(sorted(spec))})")
+                s[k] = v
+        for k in list(s):
+            if k not in spec:
+                raise SettingError(f"unknown setting '{k}' in the defaults of '{self.name}'")
+            s[k] = spec[k].check(k, s[k])
+        self.check(s)
+        return s
+
+    def check(self, s: dict):
+        """Checks across settings (a hump inside the channel, ...). Raise SettingError."""
+
+    # ---------------------------------------------------------------- hooks
+    def create_particles(self, s: dict):
+        raise NotImplementedError
+
+    def gauges(self, s: dict) -> dict:
+        """{name: x} of water-level gauges; none by default."""
+        return {}
+
+    def bed_elevation(self, s: dict, x):
+        return np.zeros_like(np.asarray(x, dtype=float))
+
+    def gravity_scale(self, s: dict) -> float | None:
+        """A depth for T = t sqrt(g / depth) shown beside t; None if the scene has none."""
+        return None
+
+    def probes(self, s: dict, state: dict) -> dict:
+        """Scalars sampled every gauge_interval (written to probes.csv)."""
+        return {}
+
+    def metrics(self, s: dict, run) -> dict:
+        """Validation numbers of a finished run (`run` is app.results.RunData)."""
+        return {}
+
+    def report(self, s: dict, run, out_dir: str) -> list:
+        """Extra report files written into out_dir; returns their names."""
+        return []
+
+
+def data_path(name: str) -> str:
+    return os.path.join(os.path.dirname(__file__), "data", name)
+
+
+def read_csv_data(name: str) -> np.ndarray:
+    """A CSV of scenes/data with '#' comment lines, as a numpy structured array."""
+    return np.genfromtxt(data_path(name), delimiter=",", comments="#", names=True,
+                         dtype=None, encoding="utf-8")
+
+
+def clone(d):
+    return copy.deepcopy(d)

@@ -1,0 +1,106 @@
+"""Dam break on a dry flat bed in a closed tank (Martin & Moyce 1952, Table 2).
+
+The front Z is the x of the third-farthest fluid particle within `front_bed_band` dx of the
+bed (one stray particle does not make a front); it is compared with Martin & Moyce's Table 2,
+Z/a against T = t sqrt(2g/a), up to T = 3 (scenes/data/martin_moyce_1952_table2_table6.csv).
+"""
+import os
+
+import numpy as np
+
+from kernels.particles import FLUID
+from scenes.base import Scene, SettingError, Spec, read_csv_data
+from scenes.geometry import assemble, fluid_block, wall_with_dummies
+
+G = 9.81
+
+
+def martin_moyce_front():
+    """(T, Z/a) of Martin & Moyce's Table 2 (n^2 = 2)."""
+    d = read_csv_data("martin_moyce_1952_table2_table6.csv")
+    m = d["series"] == "front"
+    return d["time_nondim"][m].astype(float), d["value_nondim"][m].astype(float)
+
+
+def front_errors(t, z, a, t_max=3.0):
+    """Relative differences (sim - exp)/exp of Z/a at the data's T <= t_max, the simulated
+    front interpolated linearly in time."""
+    T_exp, Z_exp = martin_moyce_front()
+    keep = T_exp <= t_max
+    T_exp, Z_exp = T_exp[keep], Z_exp[keep]
+    T_sim = np.asarray(t) * np.sqrt(2 * G / a)
+    Z_sim = np.interp(T_exp, T_sim, np.asarray(z) / a)
+    return T_exp, Z_exp, Z_sim, (Z_sim - Z_exp) / Z_exp
+
+
+class DamBreak(Scene):
+    name = "dambreak"
+    defaults_file = os.path.join(os.path.dirname(__file__), "dambreak.yaml")
+    description = "flat dry-bed column collapse in a closed tank (Martin & Moyce 1952)"
+    settings = {
+        "column_width": Spec("float", "water column width a [m]", min=0.0, max=100.0,
+                             exclusive_min=True),
+        "column_height": Spec("float", "water column height [m]", min=0.0, max=100.0,
+                              exclusive_min=True),
+        "tank_length": Spec("float", "tank length [m]", min=0.0, max=1000.0, exclusive_min=True),
+        "tank_height": Spec("float", "tank wall height [m]", min=0.0, max=1000.0,
+                            exclusive_min=True),
+        "gauges": Spec("floats", "x of water-level gauges [m]", min=0.0),
+        "front_bed_band": Spec("float", "front search band above the bed, in dx", min=0.5,
+                               max=100.0),
+    }
+
+    def check(self, s):
+        if s["column_width"] > s["tank_length"]:
+            raise SettingError(f"setting 'column_width' = {s['column_width']} must not exceed "
+                               f"'tank_length' = {s['tank_length']}")
+        if s["column_height"] >= s["tank_height"]:
+            raise SettingError(f"setting 'column_height' = {s['column_height']} must be below "
+                               f"'tank_height' = {s['tank_height']}")
+        for x in s["gauges"]:
+            if not 0.0 < x < s["tank_length"]:
+                raise SettingError(f"setting 'gauges': {x} lies outside the tank "
+                                   f"(allowed: (0, {s['tank_length']}))")
+        if 3 * s["dx"] > min(s["column_width"], s["column_height"]):
+            raise SettingError(f"setting 'dx' = {s['dx']} is too coarse for the column "
+                               f"(at least 3 particles across)")
+
+    def create_particles(self, s):
+        a, hc, L, Hw, dx = (s["column_width"], s["column_height"], s["tank_length"],
+                            s["tank_height"], s["dx"])
+        fluid = fluid_block(0.0, a, 0.0, hc, dx)
+        box = np.array([[0.0, Hw], [0.0, 0.0], [L, 0.0], [L, Hw]])
+        walls = wall_with_dummies(box, dx, s["n_dummy"])
+        m = (s["n_dummy"] + 2) * dx
+        return assemble(fluid, [walls], dx, domain=(-m, L + m, -m, 2.0 * Hw + m), outlines=[box])
+
+    def gauges(self, s):
+        return {f"x={x:g}": x for x in s["gauges"]}
+
+    def gravity_scale(self, s):
+        return s["column_width"] / 2.0     # T = t sqrt(2g/a) = t sqrt(g/(a/2))
+
+    def probes(self, s, state):
+        f = (state["kind"] == FLUID) & (state["alive"] == 1)
+        x, y = state["x"][f, 0], state["x"][f, 1]
+        near_bed = x[y < s["front_bed_band"] * s["dx"]]
+        front = np.sort(near_bed)[-3] if len(near_bed) >= 3 else np.nan
+        # residual column height at the left wall (Martin & Moyce Table 6)
+        col = y[x < 2 * s["dx"]]
+        height = col.max() + 0.5 * s["dx"] if len(col) else 0.0
+        return {"front": float(front), "column_height": float(height)}
+
+    def metrics(self, s, run):
+        a = s["column_width"]
+        pr = run.probes
+        if pr is None or len(pr["t"]) < 2:
+            return {}
+        T_exp, Z_exp, Z_sim, err = front_errors(pr["t"], pr["front"], a)
+        T_end = pr["t"][-1] * np.sqrt(2 * G / a)
+        ok = T_exp <= T_end
+        return {
+            "front_T": T_exp[ok].tolist(), "front_Z_exp": Z_exp[ok].tolist(),
+            "front_Z_sim": Z_sim[ok].tolist(), "front_rel_error": err[ok].tolist(),
+            "front_mean_rel_error": float(np.mean(np.abs(err[ok]))) if ok.any() else None,
+            "front_mean_signed_error": float(np.mean(err[ok])) if ok.any() else None,
+        }
