@@ -16,7 +16,7 @@ from app.simulation import BlowUp, IterationInterval, Simulation, TimeInterval
 from scenes.base import SOLVER_KEYS
 
 LOG_COLUMNS = ["step", "t", "dt", "cg_iterations", "cg_residual", "cg_converged", "n_fluid",
-               "n_free_surface", "max_speed", "kinetic_energy", "wall_s"]
+               "n_free_surface", "max_speed", "kinetic_energy", "wall_s", "removed", "removed_mass"]
 INCOMPLETE = "INCOMPLETE"
 
 
@@ -32,8 +32,11 @@ class RunData:
         self.probes = read_csv(p) if os.path.exists(p) else None
         self.final_state = final_state
         if final_state is None:
+            fin = os.path.join(run_dir, "final.npz")
             snaps = self.snapshot_files()
-            if snaps:
+            if os.path.exists(fin):
+                self.final_state = load_snapshot(fin)
+            elif snaps:
                 self.final_state = load_snapshot(snaps[-1])
         with open(os.path.join(run_dir, "config.yaml")) as f:
             import yaml
@@ -145,7 +148,8 @@ def run_scene(scene, s: dict, out_dir: str, force: bool = False, arch: str = "cp
                        cg_residual=i.cg_residual, cg_converged=int(i.cg_converged),
                        n_fluid=i.n_fluid, n_free_surface=i.n_free_surface,
                        max_speed=i.max_speed, kinetic_energy=i.kinetic_energy,
-                       wall_s=sim.wall_time))
+                       wall_s=sim.wall_time, removed=solver.removed_total,
+                       removed_mass=solver.removed_total * solver.mass_val))
     sim.add_callback("log", write_log, IterationInterval(s["log_every"]))
 
     # per-phase timings, summed
@@ -199,6 +203,25 @@ def run_scene(scene, s: dict, out_dir: str, force: bool = False, arch: str = "cp
         pstream["s"].write({"t": solver.t, **vals})
     sim.add_callback("probes", write_probes, TimeInterval(s["gauge_interval"]))
 
+    ptimes = sorted(scene.profile_times(s))
+    pxs = np.asarray(scene.profile_x(s), dtype=float)
+    prof = {"stream": None, "k": 0}
+    if ptimes and len(pxs):
+        from app.gauges import surface_elevation
+
+        def write_profiles(sim):
+            while prof["k"] < len(ptimes) and solver.t + 1e-12 >= ptimes[prof["k"]]:
+                prof["k"] += 1
+                st = solver.state()
+                for xp in pxs:
+                    hh = surface_elevation(xp, st, s["dx"], h, bed=float(scene.bed_elevation(s, xp)))
+                    row = scene.profile_row(s, solver.t, float(xp), hh)
+                    if prof["stream"] is None:
+                        prof["stream"] = CsvStream(os.path.join(out_dir, "profiles.csv"), list(row))
+                    prof["stream"].write(row)
+                prof["stream"].flush()
+        sim.add_callback("profiles", write_profiles, IterationInterval(1))
+
     progress = Progress(s["t_end"], quiet=quiet)
     sim.add_callback("progress", progress, IterationInterval(1))
     for name, (fn, sched) in (extra_callbacks or {}).items():
@@ -216,6 +239,8 @@ def run_scene(scene, s: dict, out_dir: str, force: bool = False, arch: str = "cp
             gstream.close()
         if pstream["s"]:
             pstream["s"].close()
+        if prof["stream"]:
+            prof["stream"].close()
     progress(sim, force=True)
 
     final = last_state["state"] if error else solver.state()

@@ -201,6 +201,19 @@ class Scene:
         """Scalars sampled every gauge_interval (written to probes.csv)."""
         return {}
 
+    def profile_times(self, s: dict) -> list:
+        """Simulated times [s] at which the free-surface profile along profile_x is written
+        to profiles.csv (at the first step at or after each time)."""
+        return []
+
+    def profile_x(self, s: dict):
+        """x positions of the free-surface profile."""
+        return np.zeros(0)
+
+    def profile_row(self, s: dict, t: float, x: float, h: float) -> dict:
+        """One row of profiles.csv (scenes add normalised columns)."""
+        return {"t": t, "x": x, "h": h}
+
     def metrics(self, s: dict, run) -> dict:
         """Validation numbers of a finished run (`run` is app.results.RunData)."""
         return {}
