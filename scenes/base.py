@@ -227,10 +227,20 @@ def data_path(name: str) -> str:
     return os.path.join(os.path.dirname(__file__), "data", name)
 
 
-def read_csv_data(name: str) -> np.ndarray:
-    """A CSV of scenes/data with '#' comment lines, as a numpy structured array."""
-    return np.genfromtxt(data_path(name), delimiter=",", comments="#", names=True,
-                         dtype=None, encoding="utf-8")
+def read_csv_data(name: str) -> dict:
+    """A CSV of scenes/data (with '#' comment lines) as {column: numpy array}; numeric
+    columns become float arrays."""
+    import csv
+    with open(data_path(name), newline="") as f:
+        rows = list(csv.DictReader(line for line in f if not line.startswith("#")))
+    out = {}
+    for k in rows[0]:
+        col = [r[k] for r in rows]
+        try:
+            out[k] = np.array([float(v) if v != "" else np.nan for v in col])
+        except ValueError:
+            out[k] = np.array(col)
+    return out
 
 
 def clone(d):

@@ -1,7 +1,8 @@
 """Dam break on a dry flat bed in a closed tank (Martin & Moyce 1952, Table 2).
 
 The front Z is the x of the third-farthest fluid particle within `front_bed_band` dx of the
-bed (one stray particle does not make a front); it is compared with Martin & Moyce's Table 2,
+bed (one stray particle does not make a front), plus dx/2 (the edge of its volume, so that
+Z = a at t = 0); it is compared with Martin & Moyce's Table 2,
 Z/a against T = t sqrt(2g/a), up to T = 3 (scenes/data/martin_moyce_1952_table2_table6.csv).
 """
 import os
@@ -84,7 +85,9 @@ class DamBreak(Scene):
         f = (state["kind"] == FLUID) & (state["alive"] == 1)
         x, y = state["x"][f, 0], state["x"][f, 1]
         near_bed = x[y < s["front_bed_band"] * s["dx"]]
-        front = np.sort(near_bed)[-3] if len(near_bed) >= 3 else np.nan
+        # a particle stands for the square of side dx around it: the front is the edge of
+        # that volume, so that the column starts at Z = a exactly
+        front = np.sort(near_bed)[-3] + 0.5 * s["dx"] if len(near_bed) >= 3 else np.nan
         # residual column height at the left wall (Martin & Moyce Table 6)
         col = y[x < 2 * s["dx"]]
         height = col.max() + 0.5 * s["dx"] if len(col) else 0.0
