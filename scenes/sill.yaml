@@ -1,0 +1,16 @@
+# Dam break over a symmetric triangular bottom sill in a flume closed at both ends, with a
+# pool of water at rest downstream of the sill (scenes/data/sill_test_geometry.csv).
+# x is measured from the upstream end wall.
+flume_length: 38.0        # m
+gate_x: 15.5              # m, the gate (removed at t = 0); the reservoir is 0 < x < gate_x
+reservoir_depth: 0.75     # m
+sill_toe: 25.5            # m, upstream toe of the sill
+sill_base: 6.0            # m (crest at 28.5 m, downstream toe at 31.5 m)
+sill_height: 0.4          # m
+pool_level: 0.15          # m, still-water level of the downstream pool (0: dry bed)
+wall_height: 1.0          # m, height of both end walls
+gauges: [19.5, 25.5, 28.5, 35.5]   # G4, G10, G13, G20 (named G<round(x - gate_x)>)
+dx: 0.025                 # 30 x 620 = 18,600 reservoir particles
+t_end: 40.0
+output_interval: 0.5
+gauge_interval: 0.02

@@ -1,0 +1,263 @@
+"""The ISPH solver's discrete operators: neighbour search, PPE matrix, conjugate gradients."""
+import numpy as np
+import pytest
+
+from kernels.particles import DUMMY, FLUID, WALL, ParticleSet
+from kernels.sph_kernel import dwdr_numpy
+
+DT = 0.002
+
+
+# ---------------------------------------------------------------- neighbour search
+def random_particle_set(rng, n=500, dx=0.01, domain=(0.0, 0.2, 0.0, 0.25)):
+    """n particles uniformly in the domain (about one per dx^2), kinds mixed, a few on its
+    edges and corners; dummies name a random wall particle."""
+    xmin, xmax, ymin, ymax = domain
+    x = np.column_stack([rng.uniform(xmin, xmax, n), rng.uniform(ymin, ymax, n)])
+    x[:6] = [[xmin, ymin], [xmax, ymax], [xmin, ymax], [xmax, ymin],
+             [0.5 * (xmin + xmax), ymax], [xmax, 0.5 * (ymin + ymax)]]
+    kind = rng.choice([FLUID, WALL, DUMMY], size=n, p=[0.6, 0.25, 0.15]).astype(np.int32)
+    walls = np.flatnonzero(kind == WALL)
+    wall_of = np.full(n, -1, dtype=np.int32)
+    dummies = np.flatnonzero(kind == DUMMY)
+    wall_of[dummies] = rng.choice(walls, size=len(dummies))
+    return ParticleSet(x=x, v=np.zeros_like(x), kind=kind, wall_of=wall_of, dx=dx,
+                       domain=domain)
+
+
+def brute_force_neighbours(x, r_list, alive):
+    """Sets of j != i with |x_i - x_j| < r_list (both alive), and the pairs too close to
+    r_list to call (rounding may put them on either side)."""
+    d2 = ((x[:, None, :] - x[None, :, :]) ** 2).sum(-1)
+    rl2 = r_list ** 2
+    both = alive[:, None] & alive[None, :]
+    inside = (d2 < rl2) & both
+    np.fill_diagonal(inside, False)
+    ambiguous = np.abs(d2 - rl2) < 1e-9 * rl2
+    return inside, ambiguous
+
+
+def solver_neighbour_sets(sol):
+    cnt = sol.nbr_count.to_numpy()
+    nbr = sol.nbr.to_numpy()
+    lists = [nbr[i, :cnt[i]] for i in range(sol.N)]
+    for i, l in enumerate(lists):               # no duplicates, no self, valid indices
+        assert len(set(l.tolist())) == len(l), f"duplicate neighbour of {i}"
+        assert i not in set(l.tolist())
+        assert np.all((l >= 0) & (l < sol.N))
+    return lists
+
+
+def assert_same_neighbours(sol, x, alive):
+    inside, ambiguous = brute_force_neighbours(x, sol.r_list, alive)
+    lists = solver_neighbour_sets(sol)
+    bad = []
+    for i in range(sol.N):
+        got = np.zeros(sol.N, bool)
+        got[lists[i]] = True
+        diff = (got != inside[i]) & ~ambiguous[i]
+        if diff.any():
+            bad.append((i, np.flatnonzero(diff)[:5].tolist()))
+    assert not bad, f"{len(bad)} particles with wrong neighbours, e.g. {bad[:5]}"
+    return inside
+
+
+@pytest.fixture(scope="module")
+def nbr_solver(ti_debug):
+    from kernels.solver import ISPHSolver, SolverParams
+    rng = np.random.default_rng(12345)
+    ps = random_particle_set(rng)
+    return ISPHSolver(ps, SolverParams(max_neighbours=128)), rng
+
+
+def test_neighbour_search_equals_brute_force(nbr_solver):
+    # Invariant: the grid search returns exactly {j != i : |x_i - x_j| < r_list} for every particle
+    sol, _ = nbr_solver
+    x = sol.particles.x
+    sol.build_neighbours(sol.x)
+    inside = assert_same_neighbours(sol, x, np.ones(sol.N, bool))
+    assert inside.sum(1).mean() > 15           # a real test: ~28 neighbours on average
+    # the relation is symmetric
+    cnt, nbr = sol.nbr_count.to_numpy(), sol.nbr.to_numpy()
+    m = np.zeros((sol.N, sol.N), bool)
+    for i in range(sol.N):
+        m[i, nbr[i, :cnt[i]]] = True
+    assert np.array_equal(m, m.T)
+
+
+def test_neighbour_search_rebuild_clustered_and_dead(nbr_solver):
+    # Invariant: rebuilding on other positions (the xs field), with a dense cluster and dead particles, stays exact
+    sol, rng = nbr_solver
+    xmin, xmax, ymin, ymax = sol.domain
+    n = sol.N
+    x2 = np.column_stack([rng.uniform(xmin, xmax, n), rng.uniform(ymin, ymax, n)])
+    # 60 particles packed into a 4 dx square spanning several grid cells
+    x2[:60] = [0.1, 0.1] + rng.uniform(-0.02, 0.02, (60, 2))
+    x2[60:64] = [[xmin, ymin], [xmax, ymax], [xmin, ymax], [xmax, ymin]]
+    alive = np.ones(n, bool)
+    alive[rng.choice(n, 40, replace=False)] = False
+    sol.xs.from_numpy(x2)
+    sol.alive.from_numpy(alive.astype(np.int32))
+    try:
+        sol.build_neighbours(sol.xs)
+        assert_same_neighbours(sol, x2, alive)
+        cnt = sol.nbr_count.to_numpy()
+        assert np.all(cnt[~alive] == 0)
+        assert cnt.max() > 50                  # the cluster really is dense
+    finally:
+        sol.alive.from_numpy(np.ones(n, dtype=np.int32))
+        sol.xs.from_numpy(sol.particles.x)
+
+
+def test_neighbour_overflow_raises(ti_debug):
+    # Invariant: more neighbours than max_neighbours is an error, never a silently truncated list
+    from kernels.solver import ISPHSolver, SolverError, SolverParams
+    rng = np.random.default_rng(7)
+    ps = random_particle_set(rng, n=200)
+    ps.x[:40] = [0.1, 0.1] + rng.uniform(-0.005, 0.005, (40, 2))
+    sol = ISPHSolver(ps, SolverParams(max_neighbours=16))
+    with pytest.raises(SolverError, match="overflow"):
+        sol.build_neighbours(sol.x)
+
+
+# ---------------------------------------------------------------- the PPE of one step
+def assemble_ppe(sol, dt):
+    sol.build_neighbours(sol.x)
+    sol._summation_density(sol.x, sol.rho)
+    sol.max_acc[None] = 0.0
+    sol.max_disp[None] = 0.0
+    sol._predictor(dt)
+    sol._summation_density(sol.xs, sol.rho_star)
+    sol._classify()
+    sol._compress_dummies()
+    sol._assemble(dt)
+    sol._contract_dummies()
+
+
+def dense_matrix(sol):
+    """Row i of the PPE: diag_i p_i - sum_k coef_ik p_col(ik) (duplicate columns summed)."""
+    n = sol.N
+    unknown = sol.unknown.to_numpy() == 1
+    diag = sol.diag.to_numpy()
+    cnt = sol.row_count.to_numpy()
+    col = sol.row_col.to_numpy()
+    coef = sol.row_coef.to_numpy()
+    A = np.zeros((n, n))
+    for i in np.flatnonzero(unknown):
+        A[i, i] += diag[i]
+        np.add.at(A[i], col[i, :cnt[i]], -coef[i, :cnt[i]])
+    return A, unknown
+
+
+@pytest.fixture(scope="module")
+def ppe(ti_debug):
+    from kernels.solver import ISPHSolver, SolverParams
+    from scenes.hydrostatic import Hydrostatic
+    sc = Hydrostatic()
+    s = sc.resolve({"dx": 0.05})
+    ps = sc.create_particles(s)
+    sol = ISPHSolver(ps, SolverParams(h_over_dx=s["h_over_dx"]))
+    assemble_ppe(sol, DT)
+    A, unknown = dense_matrix(sol)
+    idx = np.flatnonzero(unknown)
+    return dict(sol=sol, A=A, unknown=unknown, idx=idx, Au=A[np.ix_(idx, idx)],
+                b=sol.rhs.to_numpy()[idx], xs=sol.xs.to_numpy(),
+                rho_star=sol.rho_star.to_numpy(), kind=sol.kind.to_numpy(),
+                free_surface=sol.free_surface.to_numpy() == 1,
+                nbr_count=sol.nbr_count.to_numpy(), nbr=sol.nbr.to_numpy(), s=s)
+
+
+def test_ppe_columns_are_unknowns(ppe):
+    # Invariant: the PPE couples unknowns only (knowns enter the right-hand side), and has wall and fluid rows
+    A, unknown, kind = ppe["A"], ppe["unknown"], ppe["kind"]
+    assert np.all(A[~unknown] == 0.0)
+    assert np.all(A[np.ix_(unknown, ~unknown)] == 0.0)
+    assert np.all(kind[unknown] != DUMMY)
+    assert (kind[unknown] == FLUID).sum() > 50 and (kind[unknown] == WALL).sum() > 10
+    assert ppe["free_surface"].sum() > 0        # the surface row is Dirichlet
+    assert np.all(np.isfinite(ppe["b"]))
+
+
+def interior_rows(ppe):
+    """Unknown fluid rows whose every neighbour within 2h is an unknown fluid particle, and
+    which lie 2h from the walls (so no dummy, no wall, no surface enters the row)."""
+    sol, xs, kind, unknown = ppe["sol"], ppe["xs"], ppe["kind"], ppe["unknown"]
+    two_h = 2.0 * sol.h_val
+    L = ppe["s"]["tank_length"]
+    rows = []
+    for i in np.flatnonzero(unknown & (kind == FLUID)):
+        if not (two_h < xs[i, 0] < L - two_h and xs[i, 1] > two_h):
+            continue
+        nb = ppe["nbr"][i, :ppe["nbr_count"][i]]
+        nb = nb[np.linalg.norm(xs[nb] - xs[i], axis=1) < two_h]
+        if np.all((kind[nb] == FLUID) & unknown[nb]):
+            rows.append(i)
+    return np.array(rows)
+
+
+def test_ppe_rows_are_shao_lo_laplacian(ppe):
+    # Law: row_i(p) = -V_i * Shao&Lo Laplacian (1/rho grad^2 p); for p = x^2+y^2 that is -V_i 4/rho0 (a few %)
+    sol, A, xs, rho = ppe["sol"], ppe["A"], ppe["xs"], ppe["rho_star"]
+    rows = interior_rows(ppe)
+    assert len(rows) >= 10, len(rows)
+    rho0, m, h = sol.params.rho0, sol.mass_val, sol.h_val
+    vol = m / rho0
+    eta2 = (0.1 * h) ** 2
+    # a constant pressure has no Laplacian: interior rows sum to zero
+    assert np.abs(A[rows].sum(1)).max() < 1e-12 * np.abs(np.diag(A)[rows]).max()
+    p = (xs ** 2).sum(1)
+    lap = -(A[rows] @ p) / vol                      # Shao & Lo (1/rho) grad^2 p at row i
+    assert np.all(np.abs(lap * rho0 / 4.0 - 1.0) < 0.03), (lap * rho0 / 4.0).tolist()
+    # and exactly the Shao & Lo sum with the predicted densities:
+    # (1/rho grad^2 p)_i = sum_j m_j 8/(rho_i+rho_j)^2 (p_i - p_j) r_ij.grad W/(r^2+eta^2)
+    for k, i in enumerate(rows):
+        nb = ppe["nbr"][i, :ppe["nbr_count"][i]]
+        r = np.linalg.norm(xs[i] - xs[nb], axis=1)
+        nb, r = nb[r < 2 * h], r[r < 2 * h]
+        ref = np.sum(m * 8.0 / (rho[i] + rho[nb]) ** 2 * (p[i] - p[nb]) *
+                     r * dwdr_numpy(r, h) / (r ** 2 + eta2))
+        assert abs(lap[k] - ref) < 1e-10 * abs(ref), (i, lap[k], ref)
+
+
+def test_ppe_matrix_symmetric_positive_definite(ppe):
+    # Law: the PPE matrix on the unknowns is symmetric (Galerkin dummy elimination) and positive definite (CG needs it)
+    Au = ppe["Au"]
+    scale = np.abs(Au).max()
+    assert np.abs(Au - Au.T).max() <= 1e-10 * scale
+    ev = np.linalg.eigvalsh(0.5 * (Au + Au.T))
+    assert ev.min() > 0.0, ev.min()
+    assert ev.min() > 1e-8 * ev.max()               # not merely round-off positive
+    np.linalg.cholesky(0.5 * (Au + Au.T))
+    # diagonally dominant M-matrix structure: positive diagonal, non-positive off-diagonal
+    off = Au - np.diag(np.diag(Au))
+    assert np.all(np.diag(Au) > 0) and np.all(off <= 0.0)
+
+
+def test_cg_converges_to_dense_solution(ppe):
+    # Law: CG to tol 1e-10 leaves a true residual |b - Ap|/|b| <= 1e-9 and p = A^-1 b (dense solve) to 1e-8
+    sol, Au, b, idx = ppe["sol"], ppe["Au"], ppe["b"], ppe["idx"]
+    sol.p.fill(0.0)
+    it, res, ok = sol.solve_pressure(1e-10, 5000)
+    assert ok and res <= 1e-10 and 0 < it < 5000
+    true = sol.true_residual()
+    assert true <= 1e-9, true
+    p = sol.p.to_numpy()
+    p_dense = np.linalg.solve(Au, b)
+    assert np.abs(p[idx] - p_dense).max() <= 1e-8 * np.abs(p_dense).max()
+    # the numpy residual agrees with the solver's own
+    assert np.linalg.norm(b - Au @ p[idx]) / np.linalg.norm(b) <= 1e-9
+    # the known rows carry p = 0
+    known = np.setdiff1d(np.arange(sol.N), idx)
+    assert np.all(p[known[ppe["kind"][known] != DUMMY]] == 0.0)
+
+
+def test_cg_loose_tolerance_reports_true_residual(ppe):
+    # Law: with tol 1e-6 the reported residual is <= tol, and the recomputed |b - Ap|/|b| agrees (<= 2e-6)
+    sol = ppe["sol"]
+    sol.p.fill(0.0)
+    it, res, ok = sol.solve_pressure(1e-6, 5000)
+    assert ok and res <= 1e-6 and it > 0
+    assert sol.true_residual() <= 2e-6
+    # a warm start from the converged pressure needs no further iteration
+    it2, res2, ok2 = sol.solve_pressure(1e-6, 5000)
+    assert ok2 and it2 == 0 and res2 <= 1e-6
