@@ -69,6 +69,7 @@ class SolverParams:
     # "hybrid": symmetric, except corrected on free-surface particles
     pressure_gradient: str = "hybrid"
     position_update: str = "projected"    # "trapezoid" (eq. 19) or "projected" (r* + du** dt)
+    cg_preconditioner: str = "jacobi"     # "jacobi" or "none"
     max_neighbours: int = 64      # capacity of a particle's neighbour list
     skin_over_dx: float = 0.6     # Verlet skin of the neighbour list, in l0
     negative_pressure: str = "keep"   # "keep" or "clip" (set p < 0 to 0 after the solve)
@@ -172,7 +173,9 @@ class ISPHSolver:
         self.diag, self.rhs = sca(), sca()
         self.dummy_compression = sca()   # on wall particles: sum of their dummies' rho* - rho_t
         # CG work vectors
-        self.cg_r, self.cg_d, self.cg_q = sca(), sca(), sca()
+        self.cg_r, self.cg_d, self.cg_q, self.cg_s, self.cg_u = sca(), sca(), sca(), sca(), sca()
+        self.minv = sca()        # Jacobi preconditioner 1/diag (1 when preconditioning is off)
+        self.jacobi = scalar(ti.i32, 1 if prm.cg_preconditioner == "jacobi" else 0)
         self.cg_rr = ti.field(ti.f64, shape=())
         self.cg_rr_new = ti.field(ti.f64, shape=())
         self.cg_dq = ti.field(ti.f64, shape=())
@@ -180,6 +183,9 @@ class ISPHSolver:
         self.cg_cap = ti.field(ti.i32, shape=())
         self.cg_iters = ti.field(ti.i32, shape=())
         self.cg_done = ti.field(ti.i32, shape=())
+        self.cg_alpha = ti.field(ti.f64, shape=())
+        self.cg_r2 = ti.field(ti.f64, shape=())
+        self.cg_beta = ti.field(ti.f64, shape=())
         self.cg_batch = 8        # CG iterations per kernel launch
 
         # diagnostics
@@ -560,21 +566,6 @@ class ISPHSolver:
         return acc
 
     @ti.kernel
-    def _cg_init(self) -> ti.f64:
-        """p <- 0 off the unknowns; r = b - A p (A p is in cg_q); d = r; returns r.r."""
-        acc = 0.0
-        for i in range(self.N):
-            if self.unknown[i] == 1:
-                ri = self.rhs[i] - self.cg_q[i]
-                self.cg_r[i] = ri
-                self.cg_d[i] = ri
-                acc += ti.cast(ri * ri, ti.f64)
-            else:
-                self.cg_r[i] = 0.0
-                self.cg_d[i] = 0.0
-        return acc
-
-    @ti.kernel
     def _zero_knowns(self):
         for i in range(self.N):
             if self.unknown[i] == 0:
@@ -589,43 +580,83 @@ class ISPHSolver:
         return acc
 
     @ti.kernel
+    def _cg_start(self):
+        """r = b - A p (A p is in cg_q), u = M^-1 r, direction vectors zero; then
+        w = A u (in cg_q), gamma = r.u, delta = w.u, and |r|^2 in cg_r2."""
+        for i in range(self.N):
+            ri = 0.0
+            mi = 1.0
+            if self.unknown[i] == 1:
+                ri = self.rhs[i] - self.cg_q[i]
+                if self.jacobi[None] == 1 and self.diag[i] > 0.0:
+                    mi = 1.0 / self.diag[i]
+            self.minv[i] = mi
+            self.cg_r[i] = ri
+            self.cg_u[i] = mi * ri
+            self.cg_d[i] = 0.0
+            self.cg_s[i] = 0.0
+        self.cg_rr[None] = 0.0
+        self.cg_dq[None] = 0.0
+        self.cg_r2[None] = 0.0
+        for i in range(self.N):
+            if self.unknown[i] == 1:
+                w = self.diag[i] * self.cg_u[i]
+                for k in range(self.row_count[i]):
+                    w -= self.row_coef[i, k] * self.cg_u[self.row_col[i, k]]
+                self.cg_q[i] = w
+                self.cg_rr[None] += ti.cast(self.cg_r[i] * self.cg_u[i], ti.f64)
+                self.cg_dq[None] += ti.cast(w * self.cg_u[i], ti.f64)
+                self.cg_r2[None] += ti.cast(self.cg_r[i] * self.cg_r[i], ti.f64)
+            else:
+                self.cg_q[i] = 0.0
+
+    @ti.kernel
     def _cg_iterations(self, n_iter: ti.template()):
-        """n_iter CG iterations in one launch (a launch costs ~10 us, an iteration on a
-        small problem not much more).  Top-level loops run one after the other; the scalar
-        statements between them run once.  After convergence the remaining iterations of
-        the launch do nothing."""
+        """n_iter iterations of CG in the single-reduction form of Chronopoulos & Gear (1989):
+        one matrix-vector product and both dot products in one loop, so an iteration is two
+        parallel loops.  They all run in one launch (a launch costs ~10 us); top-level loops
+        run one after the other, the scalar statements between them once.  After
+        convergence the remaining iterations of the launch do nothing.
+        State: r (cg_r), w = A r (cg_q), p (cg_d), s = A p (cg_s), gamma = r.r (cg_rr),
+        delta = w.r (cg_dq), alpha, beta."""
         for _ in ti.static(range(n_iter)):
-            self.cg_dq[None] = 0.0
             for i in range(self.N):
                 if self.cg_done[None] == 0 and self.unknown[i] == 1:
-                    q = self.diag[i] * self.cg_d[i]
+                    pi = self.cg_u[i] + self.cg_beta[None] * self.cg_d[i]
+                    si = self.cg_q[i] + self.cg_beta[None] * self.cg_s[i]
+                    self.cg_d[i] = pi
+                    self.cg_s[i] = si
+                    self.p[i] += self.cg_alpha[None] * pi
+                    ri = self.cg_r[i] - self.cg_alpha[None] * si
+                    self.cg_r[i] = ri
+                    self.cg_u[i] = self.minv[i] * ri
+            gamma_old = self.cg_rr[None]
+            if self.cg_done[None] == 0:
+                self.cg_rr[None] = 0.0
+                self.cg_dq[None] = 0.0
+                self.cg_r2[None] = 0.0
+            for i in range(self.N):
+                if self.cg_done[None] == 0 and self.unknown[i] == 1:
+                    w = self.diag[i] * self.cg_u[i]
                     for k in range(self.row_count[i]):
-                        q -= self.row_coef[i, k] * self.cg_d[self.row_col[i, k]]
-                    self.cg_q[i] = q
-                    self.cg_dq[None] += ti.cast(self.cg_d[i] * q, ti.f64)
-            alpha = 0.0
+                        w -= self.row_coef[i, k] * self.cg_u[self.row_col[i, k]]
+                    self.cg_q[i] = w
+                    self.cg_rr[None] += ti.cast(self.cg_r[i] * self.cg_u[i], ti.f64)
+                    self.cg_dq[None] += ti.cast(w * self.cg_u[i], ti.f64)
+                    self.cg_r2[None] += ti.cast(self.cg_r[i] * self.cg_r[i], ti.f64)
             if self.cg_done[None] == 0:
-                if self.cg_dq[None] > 0.0:
-                    alpha = self.cg_rr[None] / self.cg_dq[None]
-                else:
-                    self.cg_done[None] = 2          # breakdown: not SPD here
-            self.cg_rr_new[None] = 0.0
-            for i in range(self.N):
-                if self.cg_done[None] == 0 and self.unknown[i] == 1:
-                    self.p[i] += alpha * self.cg_d[i]
-                    self.cg_r[i] -= alpha * self.cg_q[i]
-                    self.cg_rr_new[None] += ti.cast(self.cg_r[i] * self.cg_r[i], ti.f64)
-            beta = 0.0
-            if self.cg_done[None] == 0:
-                beta = self.cg_rr_new[None] / self.cg_rr[None]
-                self.cg_rr[None] = self.cg_rr_new[None]
                 self.cg_iters[None] += 1
-                if self.cg_rr[None] <= self.cg_target2[None] or \
-                        self.cg_iters[None] >= self.cg_cap[None]:
+                gamma = self.cg_rr[None]
+                if self.cg_r2[None] <= self.cg_target2[None] or self.cg_iters[None] >= self.cg_cap[None]:
                     self.cg_done[None] = 1
-            for i in range(self.N):
-                if self.cg_done[None] == 0 and self.unknown[i] == 1:
-                    self.cg_d[i] = self.cg_r[i] + beta * self.cg_d[i]
+                else:
+                    beta = gamma / gamma_old
+                    den = self.cg_dq[None] - beta * gamma / self.cg_alpha[None]
+                    if den > 0.0:
+                        self.cg_beta[None] = beta
+                        self.cg_alpha[None] = gamma / den
+                    else:
+                        self.cg_done[None] = 2      # breakdown: not SPD here
 
     def solve_pressure(self, tol: float, max_iter: int):
         """Conjugate gradients on A p = b, warm-started from the current p.
@@ -636,16 +667,22 @@ class ISPHSolver:
             self.p.fill(0.0)
             return 0, 0.0, True
         self._matvec(self.p, self.cg_q)
-        rr = self._cg_init()
-        self.cg_rr[None] = rr
+        self._cg_start()
+        rr, wr = self.cg_rr[None], self.cg_dq[None]
+        r2 = self.cg_r2[None]
         self.cg_target2[None] = (tol * tol) * bb
         self.cg_cap[None] = max_iter
         self.cg_iters[None] = 0
-        self.cg_done[None] = 1 if rr <= tol * tol * bb else 0
+        self.cg_done[None] = 1 if r2 <= tol * tol * bb else 0
+        if not self.cg_done[None]:
+            if not wr > 0.0:
+                return 0, math.sqrt(r2 / bb), False
+            self.cg_alpha[None] = rr / wr
+            self.cg_beta[None] = 0.0
         while self.cg_done[None] == 0:
             self._cg_iterations(self.cg_batch)
         it = int(self.cg_iters[None])
-        res = math.sqrt(max(self.cg_rr[None], 0.0) / bb)
+        res = math.sqrt(max(self.cg_r2[None], 0.0) / bb)
         return it, res, bool(res <= tol)
 
     def true_residual(self) -> float:
