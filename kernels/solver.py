@@ -69,6 +69,7 @@ class SolverParams:
     # "hybrid": symmetric, except corrected on free-surface particles
     pressure_gradient: str = "hybrid"
     position_update: str = "projected"    # "trapezoid" (eq. 19) or "projected" (r* + du** dt)
+    wall_contact: float = 0.75    # in l0: closing speed removed within this of a wall (0: off)
     cg_preconditioner: str = "jacobi"     # "jacobi" or "none"
     max_neighbours: int = 64      # capacity of a particle's neighbour list
     skin_over_dx: float = 0.6     # Verlet skin of the neighbour list, in l0
@@ -131,6 +132,8 @@ class ISPHSolver:
         self.gravity = scalar(fp, prm.g)
         self.beta = scalar(fp, prm.beta)
         self.fs_divr = scalar(fp, prm.fs_position_divergence or 0.0)
+        self.contact = scalar(fp, prm.wall_contact * ps.dx)
+        self.contacts = ti.field(ti.i32, shape=())
         self.alpha = scalar(fp, prm.density_relaxation)
         self.rho_lattice_val = lattice_density(prm.rho0, ps.dx, self.h_val)
         self.rho_lattice = scalar(fp, self.rho_lattice_val)
@@ -761,7 +764,27 @@ class ISPHSolver:
                 else:
                     gp = self.grad_p_symmetric(i)
                 vnew = self.vs[i] - gp * dt
-                if trapezoid == 1:     # eq. 19 as printed
+                # Wall contact: a particle within `contact` of a wall or dummy particle loses
+                # the velocity component that closes the gap (an inelastic collision).  In
+                # the flow the nearest wall particle is dx away and this never acts; it
+                # stops a free-surface particle (p = 0, so no pressure force) from flying
+                # through a dry wall whose particles also have p = 0.
+                hit = 0
+                if self.contact[None] > 0.0:
+                    for k in range(self.nbr_count[i]):
+                        j = self.nbr[i, k]
+                        if self.kind[j] != FLUID:
+                            rij = self.xs[i] - self.xs[j]
+                            r = rij.norm()
+                            if r < self.contact[None] and r > 0.0:
+                                e = rij / r
+                                vn = vnew.dot(e)
+                                if vn < 0.0:
+                                    vnew -= vn * e
+                                    hit = 1
+                if hit == 1:
+                    self.contacts[None] += 1
+                if trapezoid == 1 and hit == 0:     # eq. 19 as printed
                     self.x[i] = self.x[i] + 0.5 * (vnew + self.v[i]) * dt
                 else:                  # r* + du** dt: the positions the PPE made density-invariant
                     self.x[i] = self.x[i] + vnew * dt

@@ -121,6 +121,9 @@ ENGINE_SETTINGS = {
     "precision": Spec("str", "floating point precision of the state and solve",
                       choices=["f64", "f32"]),
     "n_dummy": Spec("int", "dummy rows outside each wall row", min=1, max=4),
+    "wall_contact": Spec("float", "wall contact distance in dx: a particle nearer a wall "
+                         "particle loses its closing velocity (0 disables)", min=0.0, max=1.0),
+    "cg_preconditioner": Spec("str", "CG preconditioner", choices=["jacobi", "none"]),
     "max_neighbours": Spec("int", "neighbour list capacity per particle", min=16, max=512),
 }
 
@@ -130,13 +133,14 @@ ENGINE_DEFAULTS = {
     "fs_position_divergence": 1.5, "density_relaxation": 1.0, "pressure_gradient": "hybrid",
     "position_update": "trapezoid", "nu": 1.0e-6, "t_end": 1.0, "output_interval": 0.1,
     "gauge_interval": 0.01, "log_every": 1, "precision": "f64", "n_dummy": 2,
-    "max_neighbours": 64,
+    "max_neighbours": 64, "wall_contact": 0.75, "cg_preconditioner": "jacobi",
 }
 
 # the SolverParams fields the engine settings map to
 SOLVER_KEYS = ["h_over_dx", "dt", "courant", "viscous_coef", "dt_max", "cg_tol", "cg_max_iter",
                "beta", "fs_position_divergence", "density_relaxation", "pressure_gradient",
-               "position_update", "nu", "precision", "max_neighbours"]
+               "position_update", "nu", "precision", "max_neighbours", "wall_contact",
+               "cg_preconditioner"]
 
 
 class Scene:

@@ -83,12 +83,12 @@ def test_taichi_summation_density_interior(tank_solver):
 def test_kernel_integrates_to_one_cartesian():
     # Law: int W(|x|, h) dA = 1 over R^2 (midpoint rule on a fine 2D grid covering the support)
     h = 0.7
-    n = 1600
+    n = 800
     e = np.linspace(-2 * h, 2 * h, n + 1)
     c = 0.5 * (e[1:] + e[:-1])
     X, Y = np.meshgrid(c, c, indexing="ij")
     integral = float(w_numpy(np.hypot(X, Y), h).sum() * (e[1] - e[0]) ** 2)
-    assert abs(integral - 1.0) < 1e-5, integral
+    assert abs(integral - 1.0) < 1e-8, integral
 
 
 def test_kernel_integrates_to_one_radial():

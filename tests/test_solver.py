@@ -158,6 +158,7 @@ def ppe(ti_debug):
     ps = sc.create_particles(s)
     sol = ISPHSolver(ps, SolverParams(h_over_dx=s["h_over_dx"]))
     assemble_ppe(sol, DT)
+    assert sol.overflow[None] == 0, "PPE row overflow"
     A, unknown = dense_matrix(sol)
     idx = np.flatnonzero(unknown)
     return dict(sol=sol, A=A, unknown=unknown, idx=idx, Au=A[np.ix_(idx, idx)],
@@ -239,6 +240,19 @@ def test_cg_converges_to_dense_solution(ppe):
     sol.p.fill(0.0)
     it, res, ok = sol.solve_pressure(1e-10, 5000)
     assert ok and res <= 1e-10 and 0 < it < 5000
+    # (P)CG's bound from x0 = 0: |r_k|/|b| <= sqrt(kappa(A)) |e_k|_A/|e_0|_A
+    #   <= 2 sqrt(kappa(A)) ((sqrt(kM)-1)/(sqrt(kM)+1))^k, kM = kappa(M^-1 A) (M = I or diag A)
+    def kappa(M):
+        ev = np.linalg.eigvalsh(0.5 * (M + M.T))
+        return ev.max() / ev.min()
+    ka = kappa(Au)
+    km = ka
+    if getattr(sol.params, "cg_preconditioner", "none") == "jacobi":
+        dm = 1.0 / np.sqrt(np.diag(Au))
+        km = kappa(dm[:, None] * Au * dm[None, :])
+    sk = np.sqrt(km)
+    k_bound = np.log(2.0 * np.sqrt(ka) / 1e-10) / np.log((sk + 1.0) / (sk - 1.0))
+    assert it <= k_bound + 1, (it, k_bound)
     true = sol.true_residual()
     assert true <= 1e-9, true
     p = sol.p.to_numpy()
@@ -257,7 +271,10 @@ def test_cg_loose_tolerance_reports_true_residual(ppe):
     sol.p.fill(0.0)
     it, res, ok = sol.solve_pressure(1e-6, 5000)
     assert ok and res <= 1e-6 and it > 0
-    assert sol.true_residual() <= 2e-6
-    # a warm start from the converged pressure needs no further iteration
+    true = sol.true_residual()
+    assert true <= 2e-6, true
+    # a warm start that already meets the tolerance needs no further iteration
     it2, res2, ok2 = sol.solve_pressure(1e-6, 5000)
-    assert ok2 and it2 == 0 and res2 <= 1e-6
+    assert ok2 and res2 <= 1e-6
+    if true <= 1e-6:
+        assert it2 == 0
