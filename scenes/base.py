@@ -12,6 +12,7 @@ from __future__ import annotations
 import copy
 import math
 import os
+import re
 
 import numpy as np
 import yaml
@@ -23,6 +24,16 @@ class SettingError(ValueError):
 
 def _is_number(v):
     return isinstance(v, (int, float)) and not isinstance(v, bool)
+
+
+_FLOAT_RE = re.compile(r"^[+-]?(\d+\.?\d*|\.\d+)([eE][+-]?\d+)?$")
+
+
+def _yaml_float(v):
+    """PyYAML (YAML 1.1) reads 1e-6 as a string; accept such a string as the number it is."""
+    if isinstance(v, str) and _FLOAT_RE.match(v.strip()):
+        return float(v)
+    return v
 
 
 class Spec:
@@ -52,6 +63,7 @@ class Spec:
                 return None
             raise SettingError(f"setting '{name}' may not be null (allowed: {self.describe()})")
         if self.kind == "float":
+            v = _yaml_float(v)
             if not _is_number(v):
                 raise SettingError(f"setting '{name}' must be a number, got {v!r} "
                                    f"(allowed: {self.describe()})")
@@ -71,6 +83,8 @@ class Spec:
             if not isinstance(v, bool):
                 raise SettingError(f"setting '{name}' must be true or false, got {v!r}")
         elif self.kind == "floats":
+            if isinstance(v, (list, tuple)):
+                v = [_yaml_float(x) for x in v]
             if not isinstance(v, (list, tuple)) or not all(_is_number(x) for x in v):
                 raise SettingError(f"setting '{name}' must be a list of numbers, got {v!r}")
             v = [float(x) for x in v]
@@ -129,7 +143,7 @@ ENGINE_SETTINGS = {
 
 ENGINE_DEFAULTS = {
     "dx": 0.01, "h_over_dx": 1.2, "dt": None, "courant": 0.1, "viscous_coef": 0.1,
-    "dt_max": 0.002, "cg_tol": 1e-6, "cg_max_iter": 2000, "beta": 0.97,
+    "dt_max": 0.002, "cg_tol": 1e-4, "cg_max_iter": 2000, "beta": 0.97,
     "fs_position_divergence": 1.5, "density_relaxation": 1.0, "pressure_gradient": "hybrid",
     "position_update": "trapezoid", "nu": 1.0e-6, "t_end": 1.0, "output_interval": 0.1,
     "gauge_interval": 0.01, "log_every": 1, "precision": "f64", "n_dummy": 2,

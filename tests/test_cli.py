@@ -19,6 +19,9 @@ def run_cli(args, cwd):
 def test_set_values_are_yaml():
     assert parse_sets(["gauges=[0.3,0.9]", "dt=null", "dx=0.01"]) == \
         {"gauges": [0.3, 0.9], "dt": None, "dx": 0.01}
+    # YAML 1.1 reads 1e-6 as a string: the setting still takes it as a number
+    s = get_scene("dambreak").resolve(parse_sets(["cg_tol=1e-6", "gauges=[1e-1]"]))
+    assert s["cg_tol"] == 1e-6 and s["gauges"] == [0.1]
 
 
 @pytest.mark.parametrize("override, fragment", [
