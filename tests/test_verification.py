@@ -89,3 +89,28 @@ def test_dambreak_output_contract(dambreak_run):
     assert np.all(log["cg_residual"] <= s["cg_tol"])
     # mass: a closed tank keeps every particle
     assert np.all(log["n_fluid"] == 800)
+
+
+def test_cg_failure_stops_run_and_keeps_last_good_state(tmp_path):
+    # a solve capped at 1 iteration never meets 1e-6: after 10 such steps in a row the run
+    # stops with a diagnostic, marks the folder INCOMPLETE and keeps the last good state
+    from app.simulation import BlowUp
+    sc = get_scene("hydrostatic")
+    s = sc.resolve({"dx": 0.04, "t_end": 1.0, "cg_max_iter": 1, "cg_tol": 1e-6})
+    out = str(tmp_path / "run")
+    with pytest.raises(BlowUp) as e:
+        run_scene(sc, s, out, quiet=True)
+    assert "CG did not converge for 10 steps" in str(e.value)
+    assert os.path.exists(os.path.join(out, "INCOMPLETE"))
+    assert os.path.exists(os.path.join(out, "last_good.npz"))
+    js = json.load(open(os.path.join(out, "summary.json")))
+    assert js["status"] == "failed" and js["steps"] == 10
+    assert "metrics" not in js
+
+
+def test_cli_blow_up_exit_code(tmp_path):
+    from app.cli import main
+    out = str(tmp_path / "run")
+    rc = main(["run", "hydrostatic", "--out", out, "--quiet", "--set", "dx=0.04",
+               "--set", "cg_max_iter=1", "--set", "cg_tol=1e-6"])
+    assert rc == 3
