@@ -63,7 +63,7 @@ class SolverParams:
     force_coef: float = 0.25      # dt <= force_coef sqrt(h / max|a|), a = g + viscous
     dt_max: float = 0.005         # largest step, s
     dt: "float | None" = None     # fixed step in s; None for the adaptive step
-    fs_position_divergence: "float | None" = 1.5  # also free surface where div r < this
+    fs_position_divergence: "float | None" = None  # also free surface where div r < this
     density_relaxation: float = 1.0   # alpha of the PPE source; 1 = paper's eq. 17
     # "symmetric" (paper, eq. 7), "corrected" (B^-1 sum V (p_j - p_i) grad W everywhere) or
     # "hybrid": symmetric, except corrected on free-surface particles
@@ -830,8 +830,6 @@ class ISPHSolver:
             dt = prm.dt if prm.dt is not None else self.stable_dt()
         tm = {}
         t0 = time.perf_counter()
-        if self.outlet_x is not None:
-            self.removed_total += self._remove_outflow()
         self.build_neighbours(self.x)
         ti.sync(); t1 = time.perf_counter(); tm["neighbours"] = t1 - t0
 
@@ -866,12 +864,16 @@ class ISPHSolver:
         vmax = float(self.max_speed[None])
         ti.sync(); t6 = time.perf_counter(); tm["corrector"] = t6 - t5
 
+        removed_now = 0
+        if self.outlet_x is not None:     # open end: what passed it leaves before anyone looks
+            removed_now = self._remove_outflow()
+            self.removed_total += removed_now
         self.last_accel = float(self.max_acc[None])
         self.t += dt
         self.step_count += 1
         return StepInfo(step=self.step_count, t=self.t, dt=dt, cg_iterations=it,
                         cg_residual=res, cg_converged=ok,
-                        n_fluid=int(self.n_fluid_alive[None]), max_speed=vmax,
+                        n_fluid=int(self.n_fluid_alive[None]) - removed_now, max_speed=vmax,
                         kinetic_energy=float(self.kinetic[None]),
                         n_free_surface=int(self.n_fs[None]), list_rebuilds=rebuilds,
                         timings=tm)

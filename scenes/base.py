@@ -144,7 +144,7 @@ ENGINE_SETTINGS = {
 ENGINE_DEFAULTS = {
     "dx": 0.01, "h_over_dx": 1.2, "dt": None, "courant": 0.1, "viscous_coef": 0.1,
     "dt_max": 0.002, "cg_tol": 1e-4, "cg_max_iter": 2000, "beta": 0.97,
-    "fs_position_divergence": 1.5, "density_relaxation": 1.0, "pressure_gradient": "hybrid",
+    "fs_position_divergence": None, "density_relaxation": 1.0, "pressure_gradient": "hybrid",
     "position_update": "trapezoid", "nu": 1.0e-6, "t_end": 1.0, "output_interval": 0.1,
     "gauge_interval": 0.01, "log_every": 1, "precision": "f64", "n_dummy": 2,
     "max_neighbours": 64, "wall_contact": 0.75, "cg_preconditioner": "jacobi",
