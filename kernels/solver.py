@@ -69,6 +69,7 @@ class SolverParams:
     # "hybrid": symmetric, except corrected on free-surface particles
     pressure_gradient: str = "hybrid"
     position_update: str = "projected"    # "trapezoid" (eq. 19) or "projected" (r* + du** dt)
+    wall_wet_by_surface: bool = True  # a wall under free-surface fluid only carries an unknown
     wall_contact: float = 0.75    # in l0: closing speed removed within this of a wall (0: off)
     cg_preconditioner: str = "jacobi"     # "jacobi" or "none"
     max_neighbours: int = 64      # capacity of a particle's neighbour list
@@ -133,6 +134,7 @@ class ISPHSolver:
         self.beta = scalar(fp, prm.beta)
         self.fs_divr = scalar(fp, prm.fs_position_divergence or 0.0)
         self.contact = scalar(fp, prm.wall_contact * ps.dx)
+        self.wet_by_surface = scalar(ti.i32, 1 if prm.wall_wet_by_surface else 0)
         self.contacts = ti.field(ti.i32, shape=())
         self.alpha = scalar(fp, prm.density_relaxation)
         self.rho_lattice_val = lattice_density(prm.rho0, ps.dx, self.h_val)
@@ -419,7 +421,8 @@ class ISPHSolver:
                 wet = 0
                 for k in range(self.nbr_count[i]):
                     j = self.nbr[i, k]
-                    if self.kind[j] == FLUID and self.free_surface[j] == 0 and self.alive[j] == 1:
+                    if self.kind[j] == FLUID and self.alive[j] == 1 and \
+                            (self.wet_by_surface[None] == 1 or self.free_surface[j] == 0):
                         if (self.xs[i] - self.xs[j]).norm() < 2.0 * h:
                             wet = 1
                 # a wall particle at the waterline has a density deficit like a free-surface

@@ -10,7 +10,11 @@ sill_height: 0.4          # m
 pool_level: 0.15          # m, still-water level of the downstream pool (0: dry bed)
 wall_height: 1.0          # m, height of both end walls
 gauges: [19.5, 25.5, 28.5, 35.5]   # G4, G10, G13, G20 (named G<round(x - gate_x)>)
+arrival_threshold: 0.02   # m above the initial depth: the front has arrived at a gauge
 dx: 0.025                 # 30 x 620 = 18,600 reservoir particles
 t_end: 40.0
 output_interval: 0.5
 gauge_interval: 0.02
+# The paper's density-invariant source (1) kicks the pool's thin edge on the sill face off the
+# face at several m/s; 0.1 corrects the carried density error over ~10 steps (see sill.py).
+density_relaxation: 0.1
