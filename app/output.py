@@ -11,6 +11,8 @@ import tempfile
 import numpy as np
 import yaml
 
+from scenes.base import read_csv_table
+
 
 def atomic_write_bytes(path: str, data: bytes):
     d = os.path.dirname(os.path.abspath(path))
@@ -87,17 +89,7 @@ def _fmt(v):
 
 def read_csv(path: str) -> dict:
     """A CSV with a header as {column: numpy array}."""
-    with open(path) as f:
-        r = csv.reader(f)
-        header = next(r)
-        rows = [row for row in r if len(row) == len(header)]
-    out = {}
-    for k, col in zip(header, zip(*rows) if rows else [[] for _ in header]):
-        try:
-            out[k] = np.array([float(v) for v in col])
-        except ValueError:
-            out[k] = np.array(col)
-    return out
+    return read_csv_table(path)
 
 
 def snapshot_arrays(state: dict, t: float) -> dict:

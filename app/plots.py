@@ -26,8 +26,13 @@ def plot_pressure(state, path, title="", outlines=(), field="p", xlim=None, ylim
     fig, ax = plt.subplots(figsize=(min(16, max(6, 3 * span)), 4.5))
     ax.scatter(x[kind == 2, 0], x[kind == 2, 1], s=1, c="0.8", lw=0)
     ax.scatter(x[kind == 1, 0], x[kind == 1, 1], s=2, c="0.4", lw=0)
-    sc = ax.scatter(x[fl, 0], x[fl, 1], s=3, c=state[field][fl], cmap="viridis", lw=0)
-    cb = fig.colorbar(sc, ax=ax)
+    vals = state[field][fl]
+    # colour range from the 1st to the 99th percentile: a few outliers (a pressure spike
+    # at an impact) would otherwise wash out the field; the colour bar says so
+    lo, hi = (np.percentile(vals, [1, 99]) if len(vals) else (0.0, 1.0))
+    sc = ax.scatter(x[fl, 0], x[fl, 1], s=3, c=vals, cmap="viridis", lw=0,
+                    vmin=lo, vmax=max(hi, lo + 1e-12))
+    cb = fig.colorbar(sc, ax=ax, extend="both")
     cb.set_label("pressure [Pa]" if field == "p" else field)
     for o in outlines:
         o = np.asarray(o)

@@ -245,20 +245,27 @@ def data_path(name: str) -> str:
     return os.path.join(os.path.dirname(__file__), "data", name)
 
 
-def read_csv_data(name: str) -> dict:
-    """A CSV of scenes/data (with '#' comment lines) as {column: numpy array}; numeric
-    columns become float arrays."""
+def read_csv_table(path: str) -> dict:
+    """A CSV with a header (and optional '#' comment lines) as {column: numpy array};
+    numeric columns become float arrays, a row of the wrong length (a truncated last line
+    of a killed run) is dropped."""
     import csv
-    with open(data_path(name), newline="") as f:
-        rows = list(csv.DictReader(line for line in f if not line.startswith("#")))
+    with open(path, newline="") as f:
+        r = csv.reader(line for line in f if not line.startswith("#"))
+        header = next(r)
+        rows = [row for row in r if len(row) == len(header)]
     out = {}
-    for k in rows[0]:
-        col = [r[k] for r in rows]
+    for k, col in zip(header, zip(*rows) if rows else [[] for _ in header]):
         try:
             out[k] = np.array([float(v) if v != "" else np.nan for v in col])
         except ValueError:
             out[k] = np.array(col)
     return out
+
+
+def read_csv_data(name: str) -> dict:
+    """A CSV of scenes/data as {column: numpy array}."""
+    return read_csv_table(data_path(name))
 
 
 def clone(d):

@@ -43,14 +43,13 @@ wall that it moved back).
 """
 from __future__ import annotations
 
-import csv
 import math
 import os
 
 import numpy as np
 
 from kernels.particles import FLUID
-from scenes.base import Scene, SettingError, Spec
+from scenes.base import Scene, SettingError, Spec, read_csv_table
 from scenes.geometry import assemble, bed_profile, fluid_block, triangular_hump, \
     wall_with_dummies
 
@@ -87,21 +86,6 @@ PAPER_MEANS = {"table1": 9.24, "table2": 12.42}   # as printed in the paper
 def eq22(computed, experiment):
     """Relative error of eq. 22, in percent."""
     return abs(computed - experiment) / experiment * 100.0
-
-
-def _read_csv(path):
-    """A CSV with a header as {column: float array} (numeric columns only)."""
-    with open(path, newline="") as f:
-        r = csv.reader(f)
-        header = next(r)
-        rows = [row for row in r if len(row) == len(header)]
-    out = {}
-    for k, col in zip(header, zip(*rows) if rows else [[] for _ in header]):
-        try:
-            out[k] = np.array([float(v) for v in col])
-        except ValueError:
-            pass
-    return out
 
 
 class Ozmen2014(Scene):
@@ -229,7 +213,7 @@ class Ozmen2014(Scene):
         path = os.path.join(run.dir, "profiles.csv")
         if not os.path.exists(path):
             return {}
-        d = _read_csv(path)
+        d = read_csv_table(path)
         if "t" not in d or len(d["t"]) == 0:
             return {}
         out = {}
