@@ -27,22 +27,16 @@ step; the initial field is the first solve's warm start.  The probes pool_max_sp
 pool) and pool_flat_max_speed (pool particles over the flat bed) measure the rest; metrics()
 reports them over the first 0.5 s and until the front reaches the sill toe.
 
-Known defect (the solver's, measured here): the thin edge of the pool on the sill face, where the
-water is one or two particles deep, does not stay at rest.  Its particles are all free surface
-(p = 0), and a wall particle carries a pressure unknown only next to non-free-surface fluid, so
-the edge falls freely onto the face and is then pushed off it.  With the paper's density-
-invariant source (density_relaxation = 1) the push is a kick of several m/s that throws
-particles out of the flume (a run at dx = 0.06 stopped at t = 1.5 s with pool particles 2.4 m
-up, one at dx = 0.08 at t = 2.1 s).  This scene therefore sets density_relaxation = 0.1 (the
-carried density error is corrected over about ten steps, the step's own compression in full):
-then, over the first 0.5 s at dx = 0.05, the pool's median speed stays below 0.01 m/s and the
-pool over the flat bed below 0.14 m/s (its fastest particle is the top one at the end wall),
-while the 34 edge particles over the sill face reach 0.7-1.0 m/s; at dx = 0.025 the edge
-particles stay below 0.3 m/s over the first 0.3 s.  The disturbance grows until the bore
-arrives: at dx = 0.05, t = 3 s, 124 of the 424 pool particles move faster than 0.05 m/s (the
-pool over the flat bed up to 0.48 m/s), and at dx = 0.08 the depth at G20 dips by 0.02 m before
-the bore.  A fix belongs in the solver (the classification of wall particles next to
-free-surface fluid), not here.
+Known defect (measured here): the pool does not stay fully at rest.  Where the water is one or
+two particles deep (the thin edge on the sill face, and the whole pool at coarse dx) all its
+particles are free surface (p = 0).  Before the solver gave wall particles under free-surface
+fluid a pressure unknown (`wall_wet_by_surface`), that edge fell onto the face and was kicked
+off at several m/s (runs at dx = 0.06 and 0.08 stopped at t = 1.5 s and 2.1 s).  Now, at
+dx = 0.06 with the paper's density_relaxation = 1, the run is stable and the pool's fastest
+particle over the first 0.5 s moves at 0.46 m/s (0.37 m/s over the flat bed; 0.45 and 0.37 with
+density_relaxation = 0.1, so the relaxation no longer matters here); the median pool speed is of
+order 0.01 m/s.  The disturbance is a thin-layer effect of the scheme and shrinks as the pool
+gets more particles deep.
 
 Gauges: named G<n>, n = round(x - gate_x) (metres downstream of the gate, as the data are).
 gauges.csv holds the free-surface elevation above y = 0 (app/gauges.py); metrics and the report

@@ -15,6 +15,3 @@ dx: 0.025                 # 30 x 620 = 18,600 reservoir particles
 t_end: 40.0
 output_interval: 0.5
 gauge_interval: 0.02
-# The paper's density-invariant source (1) kicks the pool's thin edge on the sill face off the
-# face at several m/s; 0.1 corrects the carried density error over ~10 steps (see sill.py).
-density_relaxation: 0.1
