@@ -556,15 +556,21 @@ class ISPHSolver:
             self.row_count[i] = ti.min(self.row_count[i], self.max_row)
 
     # ------------------------------------------------------------------ conjugate gradients
+    @ti.func
+    def row_apply(self, i, v: ti.template()):
+        """(A v)_i = diag_i v_i - sum_k coef_ik v_col(i,k): one row of the PPE matrix."""
+        s = self.diag[i] * v[i]
+        for k in range(self.row_count[i]):
+            s -= self.row_coef[i, k] * v[self.row_col[i, k]]
+        return s
+
     @ti.kernel
     def _matvec(self, src: ti.template(), dst: ti.template()) -> ti.f64:
         """dst = A src on unknown rows; returns src . dst."""
         acc = 0.0
         for i in range(self.N):
             if self.unknown[i] == 1:
-                s = self.diag[i] * src[i]
-                for k in range(self.row_count[i]):
-                    s -= self.row_coef[i, k] * src[self.row_col[i, k]]
+                s = self.row_apply(i, src)
                 dst[i] = s
                 acc += ti.cast(src[i] * s, ti.f64)
             else:
@@ -606,9 +612,7 @@ class ISPHSolver:
         self.cg_r2[None] = 0.0
         for i in range(self.N):
             if self.unknown[i] == 1:
-                w = self.diag[i] * self.cg_u[i]
-                for k in range(self.row_count[i]):
-                    w -= self.row_coef[i, k] * self.cg_u[self.row_col[i, k]]
+                w = self.row_apply(i, self.cg_u)
                 self.cg_q[i] = w
                 self.cg_rr[None] += ti.cast(self.cg_r[i] * self.cg_u[i], ti.f64)
                 self.cg_dq[None] += ti.cast(w * self.cg_u[i], ti.f64)
@@ -623,8 +627,9 @@ class ISPHSolver:
         parallel loops.  They all run in one launch (a launch costs ~10 us); top-level loops
         run one after the other, the scalar statements between them once.  After
         convergence the remaining iterations of the launch do nothing.
-        State: r (cg_r), w = A r (cg_q), p (cg_d), s = A p (cg_s), gamma = r.r (cg_rr),
-        delta = w.r (cg_dq), alpha, beta."""
+        State: r (cg_r), u = M^-1 r (cg_u), w = A u (cg_q), p (cg_d), s = A p (cg_s),
+        gamma = r.u (cg_rr), delta = w.u (cg_dq), |r|^2 (cg_r2, the stopping test), alpha,
+        beta."""
         for _ in ti.static(range(n_iter)):
             for i in range(self.N):
                 if self.cg_done[None] == 0 and self.unknown[i] == 1:
@@ -643,9 +648,7 @@ class ISPHSolver:
                 self.cg_r2[None] = 0.0
             for i in range(self.N):
                 if self.cg_done[None] == 0 and self.unknown[i] == 1:
-                    w = self.diag[i] * self.cg_u[i]
-                    for k in range(self.row_count[i]):
-                        w -= self.row_coef[i, k] * self.cg_u[self.row_col[i, k]]
+                    w = self.row_apply(i, self.cg_u)
                     self.cg_q[i] = w
                     self.cg_rr[None] += ti.cast(self.cg_r[i] * self.cg_u[i], ti.f64)
                     self.cg_dq[None] += ti.cast(w * self.cg_u[i], ti.f64)
