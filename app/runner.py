@@ -1,8 +1,6 @@
 """Run a scene headless into an output folder (the contract of the engine issue)."""
 from __future__ import annotations
 
-import json
-import math
 import os
 import shutil
 import subprocess
@@ -11,6 +9,7 @@ import time
 
 import numpy as np
 
+from app.gauges import surface_elevation
 from app.output import CsvStream, read_csv, snapshot_arrays, write_json, write_npz, write_yaml
 from app.simulation import BlowUp, IterationInterval, Simulation, TimeInterval
 from scenes.base import SOLVER_KEYS
@@ -180,7 +179,6 @@ def run_scene(scene, s: dict, out_dir: str, force: bool = False, arch: str = "cp
     h = s["h_over_dx"] * s["dx"]
     gstream = None
     if gauges:
-        from app.gauges import surface_elevation
         cols = ["t"] + list(gauges)
         gstream = CsvStream(os.path.join(out_dir, "gauges.csv"), cols)
 
@@ -207,8 +205,6 @@ def run_scene(scene, s: dict, out_dir: str, force: bool = False, arch: str = "cp
     pxs = np.asarray(scene.profile_x(s), dtype=float)
     prof = {"stream": None, "k": 0}
     if ptimes and len(pxs):
-        from app.gauges import surface_elevation
-
         def write_profiles(sim):
             while prof["k"] < len(ptimes) and solver.t + 1e-12 >= ptimes[prof["k"]]:
                 prof["k"] += 1

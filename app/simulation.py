@@ -32,21 +32,6 @@ class TimeInterval:
         return False
 
 
-class WallTimeInterval:
-    """Fires every `seconds` of wall-clock time."""
-
-    def __init__(self, seconds: float):
-        self.seconds = float(seconds)
-        self.last = time.perf_counter()
-
-    def __call__(self, sim) -> bool:
-        now = time.perf_counter()
-        if now - self.last >= self.seconds:
-            self.last = now
-            return True
-        return False
-
-
 class BlowUp(RuntimeError):
     """The run stopped on a diagnostic (NaN, escaped particles, CG failures)."""
 

@@ -25,7 +25,7 @@ summation density far below rho0 that is not a compression of the fluid.
 
 import math
 import time
-from dataclasses import dataclass, field, asdict
+from dataclasses import dataclass, field
 
 import numpy as np
 import taichi as ti
@@ -239,15 +239,6 @@ class ISPHSolver:
                     rho=self.rho_star.to_numpy().astype(np.float64),
                     kind=self.kind.to_numpy(), alive=self.alive.to_numpy(),
                     free_surface=self.free_surface.to_numpy())
-
-    def set_state(self, st: dict, t: float, step: int):
-        """Restore positions, velocities and pressure (checkpoint restart)."""
-        self.x.from_numpy(st["x"].astype(self.np_fp))
-        self.v.from_numpy(st["v"].astype(self.np_fp))
-        self.p.from_numpy(st["p"].astype(self.np_fp))
-        self.alive.from_numpy(st["alive"].astype(np.int32))
-        self.t, self.step_count = float(t), int(step)
-        self._copy_boundary_xs()
 
     # ------------------------------------------------------------------ neighbour search
     @ti.func

@@ -9,7 +9,6 @@ extra report files.  Scenes import no Taichi.
 """
 from __future__ import annotations
 
-import copy
 import math
 import os
 import re
@@ -267,6 +266,3 @@ def read_csv_data(name: str) -> dict:
     """A CSV of scenes/data as {column: numpy array}."""
     return read_csv_table(data_path(name))
 
-
-def clone(d):
-    return copy.deepcopy(d)
