@@ -70,6 +70,7 @@ class SolverParams:
     pressure_gradient: str = "hybrid"
     position_update: str = "projected"    # "trapezoid" (eq. 19) or "projected" (r* + du** dt)
     wall_wet_by_surface: bool = True  # a wall under free-surface fluid only carries an unknown
+    shifting: float = 0.0           # A of particle shifting D = A h |u| dt (0: off; Lind: 2)
     wall_contact: float = 0.75    # in l0: closing speed removed within this of a wall (0: off)
     cg_preconditioner: str = "jacobi"     # "jacobi" or "none"
     max_neighbours: int = 64      # capacity of a particle's neighbour list
@@ -134,6 +135,9 @@ class ISPHSolver:
         self.beta = scalar(fp, prm.beta)
         self.fs_divr = scalar(fp, prm.fs_position_divergence or 0.0)
         self.contact = scalar(fp, prm.wall_contact * ps.dx)
+        self.shift_coef = scalar(fp, prm.shifting)
+        self.dx_f = scalar(fp, ps.dx)
+        self.shift = ti.Vector.field(2, fp, shape=n)
         self.wet_by_surface = scalar(ti.i32, 1 if prm.wall_wet_by_surface else 0)
         self.contacts = ti.field(ti.i32, shape=())
         self.alpha = scalar(fp, prm.density_relaxation)
@@ -792,6 +796,39 @@ class ISPHSolver:
                 self.n_fluid_alive[None] += 1
 
     @ti.kernel
+    def _shift_particles(self, dt: ti.f64):
+        """Fickian particle shifting (Xu et al. 2009; Lind et al. 2012): dr = -D grad C,
+        grad C = sum_j V_j grad W_ij, D = A h |u_i| dt, at most 0.1 dx per step.  On free-
+        surface particles and their neighbours only the component along the surface is kept
+        (Lind's free-surface correction, n the outward normal -grad C/|grad C|), so the
+        surface is not smeared outwards.  Positions only: velocities stay."""
+        h = self.h[None]
+        vol = self.mass[None] / self.rho0[None]
+        for i in range(self.N):
+            self.shift[i] = ti.Vector([0.0, 0.0])
+            if self.alive[i] == 1 and self.kind[i] == FLUID:
+                gc = ti.Vector([0.0, 0.0])
+                near_fs = self.free_surface[i]
+                for k in range(self.nbr_count[i]):
+                    j = self.nbr[i, k]
+                    rij = self.x[i] - self.x[j]
+                    r = rij.norm()
+                    if r < 2.0 * h and r > 0.0 and self.alive[j] == 1:
+                        gc += vol * dwdr_cubic(r, h) / r * rij
+                        if self.kind[j] == FLUID and self.free_surface[j] == 1:
+                            near_fs = 1
+                dr = -self.shift_coef[None] * h * self.v[i].norm() * dt * gc
+                if near_fs == 1 and gc.norm() > 0.0:
+                    n = -gc / gc.norm()
+                    dr -= dr.dot(n) * n
+                lim = 0.1 * self.dx_f[None]
+                if dr.norm() > lim:
+                    dr *= lim / dr.norm()
+                self.shift[i] = dr
+        for i in range(self.N):
+            self.x[i] += self.shift[i]
+
+    @ti.kernel
     def _fluid_stats(self):
         m = self.mass[None]
         self.max_speed[None] = 0.0
@@ -861,6 +898,8 @@ class ISPHSolver:
         vmax = float(self.max_speed[None])
         ti.sync(); t6 = time.perf_counter(); tm["corrector"] = t6 - t5
 
+        if prm.shifting > 0.0:
+            self._shift_particles(dt)
         removed_now = 0
         if self.outlet_x is not None:     # open end: what passed it leaves before anyone looks
             removed_now = self._remove_outflow()

@@ -137,6 +137,8 @@ ENGINE_SETTINGS = {
     "wall_contact": Spec("float", "wall contact distance in dx: a particle nearer a wall "
                          "particle loses its closing velocity (0 disables)", min=0.0, max=1.0),
     "cg_preconditioner": Spec("str", "CG preconditioner", choices=["jacobi", "none"]),
+    "shifting": Spec("float", "particle shifting coefficient A (D = A h |u| dt); 0 disables",
+                     min=0.0, max=10.0),
     "max_neighbours": Spec("int", "neighbour list capacity per particle", min=16, max=512),
 }
 
@@ -147,13 +149,14 @@ ENGINE_DEFAULTS = {
     "position_update": "trapezoid", "nu": 1.0e-6, "t_end": 1.0, "output_interval": 0.1,
     "gauge_interval": 0.01, "log_every": 1, "precision": "f64", "n_dummy": 2,
     "max_neighbours": 64, "wall_contact": 0.75, "cg_preconditioner": "jacobi",
+    "shifting": 0.0,
 }
 
 # the SolverParams fields the engine settings map to
 SOLVER_KEYS = ["h_over_dx", "dt", "courant", "viscous_coef", "dt_max", "cg_tol", "cg_max_iter",
                "beta", "fs_position_divergence", "density_relaxation", "pressure_gradient",
                "position_update", "nu", "precision", "max_neighbours", "wall_contact",
-               "cg_preconditioner"]
+               "cg_preconditioner", "shifting"]
 
 
 class Scene:

@@ -278,3 +278,43 @@ def test_cg_loose_tolerance_reports_true_residual(ppe):
     assert ok2 and res2 <= 1e-6
     if true <= 1e-6:
         assert it2 == 0
+
+
+def test_particle_shifting_laws(ti_debug):
+    # shifting dr = -A h |u| dt grad C: zero for water at rest; at most 0.1 dx; on free-surface
+    # particles no component along the outward normal (Lind et al. 2012's surface correction)
+    from kernels.solver import ISPHSolver, SolverParams
+    from scenes.hydrostatic import Hydrostatic
+    sc = Hydrostatic()
+    s = sc.resolve({"dx": 0.04})
+    ps = sc.create_particles(s)
+    rng = np.random.default_rng(3)
+    f = ps.kind == 0
+    ps.x[f] += rng.uniform(-0.1, 0.1, size=(f.sum(), 2)) * s["dx"]     # a disordered lattice
+    solver = ISPHSolver(ps, SolverParams(shifting=2.0))
+    solver.build_neighbours(solver.x)
+    solver._summation_density(solver.x, solver.rho_star)
+    solver._classify()
+    x0 = solver.x.to_numpy()
+    solver._shift_particles(0.002)                      # v = 0: nothing moves
+    assert np.array_equal(solver.x.to_numpy(), x0)
+    v = np.zeros_like(x0)
+    v[f] = [1.0, 0.0]
+    solver.v.from_numpy(v)
+    solver._shift_particles(0.01)
+    dr = solver.x.to_numpy() - x0
+    assert np.abs(dr[~f]).max() == 0.0                  # walls and dummies stay
+    mag = np.linalg.norm(dr[f], axis=1)
+    assert mag.max() <= 0.1 * s["dx"] * (1 + 1e-9) and mag.max() > 0.0
+    # free-surface particles: the shift is perpendicular to -grad C (the outward normal)
+    fs = solver.free_surface.to_numpy() == 1
+    sh = solver.shift.to_numpy()
+    from kernels.sph_kernel import dwdr_numpy
+    h = s["h_over_dx"] * s["dx"]
+    for i in np.flatnonzero(fs)[:10]:
+        rij = x0[i] - x0
+        r = np.linalg.norm(rij, axis=1)
+        m = (r > 0) & (r < 2 * h)
+        gc = (s["dx"] ** 2 * dwdr_numpy(r[m], h)[:, None] / r[m, None] * rij[m]).sum(0)
+        n = -gc / np.linalg.norm(gc)
+        assert abs(sh[i] @ n) <= 1e-9 * max(np.linalg.norm(sh[i]), 1e-30) + 1e-15
