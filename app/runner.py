@@ -160,11 +160,19 @@ def run_scene(scene, s: dict, out_dir: str, force: bool = False, arch: str = "cp
                 phase_totals[k] = phase_totals.get(k, 0.0) + v
     sim.add_callback("timings", add_timings, IterationInterval(1))
 
+    cache = {"step": -1, "state": None}
+
+    def current_state():
+        """solver.state() once per step, shared by every callback that fires on it."""
+        if cache["step"] != solver.step_count:
+            cache["step"], cache["state"] = solver.step_count, solver.state()
+        return cache["state"]
+
     snap_count = [0]
     last_state = {"state": None, "t": 0.0}
 
     def write_snapshot(sim):
-        st = solver.state()
+        st = current_state()
         write_npz(os.path.join(out_dir, "snapshots", f"{snap_count[0]:06d}.npz"),
                   **snapshot_arrays(st, solver.t))
         snap_count[0] += 1
@@ -172,7 +180,7 @@ def run_scene(scene, s: dict, out_dir: str, force: bool = False, arch: str = "cp
     sim.add_callback("snapshots", write_snapshot, TimeInterval(s["output_interval"]))
 
     def keep_good(sim):       # the last good state, kept for a blow-up diagnostic
-        last_state["state"], last_state["t"] = solver.state(), solver.t
+        last_state["state"], last_state["t"] = current_state(), solver.t
     sim.add_callback("keep_good", keep_good, IterationInterval(50))
 
     gauges = scene.gauges(s)
@@ -183,7 +191,7 @@ def run_scene(scene, s: dict, out_dir: str, force: bool = False, arch: str = "cp
         gstream = CsvStream(os.path.join(out_dir, "gauges.csv"), cols)
 
         def write_gauges(sim):
-            st = solver.state()
+            st = current_state()
             row = {"t": solver.t}
             for name, xg in gauges.items():
                 row[name] = surface_elevation(xg, st, s["dx"], h, bed=float(scene.bed_elevation(s, xg)))
@@ -193,7 +201,7 @@ def run_scene(scene, s: dict, out_dir: str, force: bool = False, arch: str = "cp
     pstream = {"s": None}
 
     def write_probes(sim):
-        vals = scene.probes(s, solver.state())
+        vals = scene.probes(s, current_state())
         if not vals:
             return
         if pstream["s"] is None:
@@ -208,7 +216,7 @@ def run_scene(scene, s: dict, out_dir: str, force: bool = False, arch: str = "cp
         def write_profiles(sim):
             while prof["k"] < len(ptimes) and solver.t + 1e-12 >= ptimes[prof["k"]]:
                 prof["k"] += 1
-                st = solver.state()
+                st = current_state()
                 for xp in pxs:
                     hh = surface_elevation(xp, st, s["dx"], h, bed=float(scene.bed_elevation(s, xp)))
                     row = scene.profile_row(s, solver.t, float(xp), hh)

@@ -211,6 +211,7 @@ class ISPHSolver:
         self.t = 0.0
         self.step_count = 0
         self.last_accel = prm.g
+        self.last_vmax = None        # largest fluid speed, from the last corrector
         self.removed_total = 0
         self.load(ps)
 
@@ -846,8 +847,10 @@ class ISPHSolver:
         """Eq. 20 with a force criterion and a largest step:
         min(courant l0/V_max, viscous_coef l0^2/nu, force_coef sqrt(h/|a|max), dt_max)."""
         prm = self.params
-        self._fluid_stats()
-        vmax = float(self.max_speed[None])
+        if self.last_vmax is None:      # no step yet: the corrector has not measured it
+            self._fluid_stats()
+            self.last_vmax = float(self.max_speed[None])
+        vmax = self.last_vmax
         cands = [prm.dt_max]
         if vmax > 0:
             cands.append(prm.courant * self.dx / vmax)
@@ -905,6 +908,7 @@ class ISPHSolver:
             removed_now = self._remove_outflow()
             self.removed_total += removed_now
         self.last_accel = float(self.max_acc[None])
+        self.last_vmax = vmax
         self.t += dt
         self.step_count += 1
         return StepInfo(step=self.step_count, t=self.t, dt=dt, cg_iterations=it,
