@@ -120,9 +120,13 @@ def prepare_out_dir(out_dir: str, force: bool):
 
 def run_scene(scene, s: dict, out_dir: str, force: bool = False, arch: str = "cpu",
               threads: int | None = None, quiet: bool = False, make_report: bool = True,
-              extra_callbacks=None) -> dict:
+              extra_callbacks=None, attach=()) -> dict:
     """Run `scene` with resolved settings `s` into out_dir; returns the summary dict.
-    Raises BlowUp (after writing what the run had) if the run blew up."""
+    Raises BlowUp (after writing what the run had) if the run blew up.
+
+    extra_callbacks: {name: (fn(sim), schedule)} added to the Simulation.
+    attach: callables attach(sim, scene, s, ps, out_dir), called once the standard writers
+    are in place; each may add callbacks and finalizers (the recorder does)."""
     import taichi as ti
     prepare_out_dir(out_dir, force)
     marker = os.path.join(out_dir, INCOMPLETE)
@@ -230,6 +234,8 @@ def run_scene(scene, s: dict, out_dir: str, force: bool = False, arch: str = "cp
     sim.add_callback("progress", progress, IterationInterval(1))
     for name, (fn, sched) in (extra_callbacks or {}).items():
         sim.add_callback(name, fn, sched)
+    for fn in attach or ():
+        fn(sim, scene, s, ps, out_dir)
 
     setup_s = time.perf_counter() - t_setup
     error = None
