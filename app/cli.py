@@ -117,6 +117,7 @@ def build_parser():
     rp = sub.add_parser("report", help="rebuild a run's report from its folder")
     rp.add_argument("run_dir")
     rp.set_defaults(fn=cmd_report)
+    from app.sweep import add_sweep_parser; add_sweep_parser(sub)  # noqa: E702
     return p
 
 

@@ -1,0 +1,657 @@
+"""`isph sweep`: run a grid of settings, tabulate cost against accuracy, plot the trade-off.
+
+    isph sweep SCENE --vary dx=0.02,0.014 --vary cg_tol=1e-3,1e-6 [--set k=v ...]
+                     [--jobs N] [--out DIR] [--scheduler ADDRESS]
+
+The grid is the cartesian product of the --vary lists (values read as YAML, so `dt=null`
+is the adaptive step).  Every grid point is resolved by the scene first: a bad value stops
+the sweep, exit 2, before any run starts.  Each run is one task, `python -m app.cli run
+SCENE --set ... --out DIR/runs/NAME --threads 1 --quiet --force` in a subprocess, handed to
+an executor: a local pool of --jobs concurrent processes (concurrent.futures), or, with
+--scheduler, a Dask distributed cluster (`distributed.Client(address).submit`).
+
+The sweep folder holds runs/NAME/ (one ordinary run folder per grid point, NAME made from
+its varied settings, e.g. `dx=0.02,cg_tol=0.001`), sweep.csv (one row per run), pareto.png
+(headline error against wall time, the non-dominated runs joined) and convergence.png
+(error against dx, one line per combination of the other varied settings).  A run folder
+that holds a finished run of the same settings (summary.json status finished, no INCOMPLETE
+file, config.yaml settings equal) is reused, so running the same command again only
+rebuilds the table and the plots, and an interrupted sweep resumes where it stopped.
+"""
+from __future__ import annotations
+
+import argparse
+import concurrent.futures
+import csv
+import itertools
+import json
+import math
+import os
+import subprocess
+import sys
+import time
+
+import yaml
+
+from scenes.base import SettingError, _yaml_float
+
+# ------------------------------------------------------------------ what to tabulate
+# Per scene: the metric keys (summary.json "metrics") that become columns of sweep.csv, and
+# the error axes of the plots (the first is the headline error; pareto.png and
+# convergence.png get one panel per entry).  `scale` turns the stored value into the plotted
+# one (a fraction into %).
+HEADLINE = {
+    "ozmen2014": {
+        "columns": ["table1_mean_err_run", "table1_n_reached", "table2_mean_err_run",
+                    "table2_n_reached", "front_final"],
+        "plot": [
+            {"key": "table1_mean_err_run", "label": "Table 1 (profiles) mean error [%]",
+             "scale": 1.0, "reference": ("paper 9.24 %", 9.24)},
+            {"key": "table2_mean_err_run", "label": "Table 2 (gauges) mean error [%]",
+             "scale": 1.0, "reference": ("paper 12.42 %", 12.42)},
+        ],
+    },
+    "sill": {
+        "columns": ["G4_rms_depth_error_m", "G20_rms_depth_error_m", "G4_arrival_sim_s",
+                    "G20_arrival_sim_s", "G4_peak_max_rel_error_pct",
+                    "G20_peak_max_rel_error_pct"],
+        "plot": [
+            {"key": "G4_rms_depth_error_m", "label": "G4 depth RMS error [m]", "scale": 1.0},
+            {"key": "G20_rms_depth_error_m", "label": "G20 depth RMS error [m]", "scale": 1.0},
+        ],
+    },
+    "dambreak": {
+        "columns": ["front_mean_rel_error", "front_mean_signed_error"],
+        "plot": [
+            {"key": "front_mean_rel_error",
+             "label": "surge front vs Martin & Moyce, mean |rel. error| [%]", "scale": 100.0},
+        ],
+    },
+    "hydrostatic": {
+        "columns": ["pressure_rms_error", "max_speed_run", "fluid_outside_walls"],
+        "plot": [
+            {"key": "pressure_rms_error", "label": "interior pressure RMS error [% of rho0 g H]",
+             "scale": 100.0},
+        ],
+    },
+}
+
+# settings always written to sweep.csv (resolved values), varied or not: the speed/accuracy
+# knobs, so that the tables of several sweeps can be read side by side
+KNOBS = ["dx", "dt", "courant", "cg_tol", "beta", "h_over_dx", "precision", "shifting"]
+
+RUN_COLUMNS = ["fluid_particles", "steps", "t_end_reached", "wall_time_s", "process_time_s",
+               "mean_cg_iterations", "cg_non_converged_steps", "particle_steps_per_s"]
+
+TASK_FILE = "sweep_task.json"     # what the task left in the run folder (rc, command, times)
+INCOMPLETE = "INCOMPLETE"         # the runner's marker of a run that is not a result
+
+
+def headline(scene_name: str, metrics_seen=()) -> dict:
+    """The HEADLINE entry of a scene; for a scene without one, every numeric top-level
+    metric is a column and there is no error axis (unless --error names one)."""
+    if scene_name in HEADLINE:
+        return HEADLINE[scene_name]
+    return {"columns": sorted(metrics_seen), "plot": []}
+
+
+# ------------------------------------------------------------------ the grid
+def split_values(text: str) -> list:
+    """'0.02,0.014,[1,2]' -> ['0.02', '0.014', '[1,2]']: commas inside brackets stay."""
+    out, depth, cur = [], 0, ""
+    for ch in text:
+        if ch in "[{(":
+            depth += 1
+        elif ch in "]})":
+            depth -= 1
+        if ch == "," and depth == 0:
+            out.append(cur)
+            cur = ""
+        else:
+            cur += ch
+    out.append(cur)
+    return [v.strip() for v in out]
+
+
+def parse_vary(items) -> dict:
+    """--vary key=v1,v2,... (each value read as YAML) -> {key: [values]} in the given order."""
+    out = {}
+    for it in items or []:
+        if "=" not in it:
+            raise SettingError(f"--vary expects key=value1,value2,..., got {it!r}")
+        k, v = it.split("=", 1)
+        k = k.strip()
+        if not k:
+            raise SettingError(f"--vary expects key=value1,value2,..., got {it!r}")
+        if k in out:
+            raise SettingError(f"--vary {k}: given twice (list all its values in one --vary)")
+        vals = []
+        for s in split_values(v):
+            if s == "":
+                raise SettingError(f"--vary {k}: an empty value in {v!r}")
+            try:
+                vals.append(_yaml_float(yaml.safe_load(s)))
+            except yaml.YAMLError as e:
+                raise SettingError(f"--vary {k}: cannot read {s!r} as YAML ({e})")
+        names = [format_value(x) for x in vals]
+        if len(set(names)) != len(names):
+            raise SettingError(f"--vary {k}: a value is listed twice ({v!r})")
+        out[k] = vals
+    return out
+
+
+def expand_grid(vary: dict) -> list:
+    """The cartesian product of the varied values: a list of {key: value} (the first key
+    varies slowest).  No --vary at all is one run at the given settings."""
+    keys = list(vary)
+    return [dict(zip(keys, combo)) for combo in itertools.product(*(vary[k] for k in keys))]
+
+
+def format_value(v) -> str:
+    """A value as it appears in a run name and in sweep.csv (exact, short, YAML-readable)."""
+    if v is None:
+        return "null"
+    if isinstance(v, bool):
+        return "true" if v else "false"
+    if isinstance(v, float):
+        return repr(v)
+    if isinstance(v, (list, tuple)):
+        return "[" + ",".join(format_value(x) for x in v) + "]"
+    return str(v)
+
+
+_UNSAFE = set('/\\:*?"<>| \t\n')
+
+
+def run_name(point: dict) -> str:
+    """The run's sub-folder name, from its varied settings: 'dx=0.02,cg_tol=0.001'."""
+    if not point:
+        return "base"
+    name = ",".join(f"{k}={format_value(v)}" for k, v in point.items())
+    return "".join("_" if c in _UNSAFE else c for c in name)
+
+
+def yaml_value(v) -> str:
+    """A value as a --set argument that reads back (as YAML) to the same value
+    (1e-06 is written 1.0e-06, which YAML 1.1 reads as a float)."""
+    return yaml.safe_dump(v, default_flow_style=True).strip().removesuffix("...").strip()
+
+
+def _normal(settings: dict) -> dict:
+    """Settings as they read back from config.yaml (to compare a stored run's settings)."""
+    return yaml.safe_load(yaml.safe_dump(settings, sort_keys=True))
+
+
+def plan(scene, vary: dict, sets: dict, config: dict | None = None) -> list:
+    """Resolve every grid point with the scene (a SettingError names the run and the
+    setting); returns [{"name", "point", "overrides", "settings"}]."""
+    both = sorted(set(vary) & set(sets))
+    if both:
+        raise SettingError(f"setting '{both[0]}' is given both by --set and by --vary")
+    tasks, seen = [], {}
+    for raw in expand_grid(vary):
+        try:
+            s = scene.resolve(config or {}, sets, raw)
+        except SettingError as e:
+            raise SettingError(f"run {run_name(raw)}: {e}") from None
+        point = {k: s[k] for k in raw}            # the values as the scene reads them
+        name = run_name(point)
+        if name in seen:
+            raise SettingError(f"--vary: {seen[name]} and {run_name(raw)} are the same run "
+                               f"({name}); list each value once")
+        seen[name] = run_name(raw)
+        tasks.append({"name": name, "point": point, "overrides": {**sets, **point},
+                      "settings": s})
+    return tasks
+
+
+# ------------------------------------------------------------------ one run (the task)
+def run_task(task: dict) -> dict:
+    """Run one grid point in a subprocess `python -m app.cli run ...` and return what it
+    left: the task's rc, its summary.json (or why there is none), the process wall time.
+    Runs wherever the executor puts it (a local thread, a Dask worker); writes TASK_FILE
+    into the run folder."""
+    out = task["out"]
+    cmd = [sys.executable, "-m", "app.cli", "run", task["scene"], "--out", out,
+           "--threads", str(task.get("threads", 1)), "--quiet", "--force",
+           "--arch", task.get("arch", "cpu")]
+    for k, v in task["overrides"].items():
+        cmd += ["--set", f"{k}={yaml_value(v)}"]
+    env = dict(os.environ)
+    src = task.get("source_root")
+    if src and os.path.isdir(os.path.join(src, "app")):      # run the sweep's own code
+        env["PYTHONPATH"] = src + (os.pathsep + env["PYTHONPATH"] if env.get("PYTHONPATH") else "")
+    os.makedirs(os.path.dirname(os.path.abspath(out)), exist_ok=True)
+    t0 = time.time()
+    timeout = task.get("timeout")
+    try:
+        p = subprocess.run(cmd, capture_output=True, text=True, env=env,
+                           timeout=timeout if timeout else None, cwd=src or None)
+        rc, stdout, stderr = p.returncode, p.stdout, p.stderr
+    except subprocess.TimeoutExpired as e:
+        rc = None
+        stdout = e.stdout.decode() if isinstance(e.stdout, bytes) else (e.stdout or "")
+        stderr = (e.stderr.decode() if isinstance(e.stderr, bytes) else (e.stderr or "")) + \
+            f"\nsweep: killed after the --timeout of {timeout} s\n"
+    t1 = time.time()
+    # exit 0: finished, 3: blew up (summary.json says so); anything else crashed, and a
+    # summary.json in the folder, if any, is not this run's
+    summary = read_summary(out) if rc in (0, 3) else None
+    rec = {"name": task["name"], "rc": rc, "command": cmd, "started": t0, "ended": t1,
+           "process_time_s": t1 - t0, "host": os.uname().nodename,
+           "stderr_tail": stderr[-4000:], "stdout_tail": stdout[-2000:], "summary": summary}
+    if os.path.isdir(out):
+        from app.output import write_json
+        write_json(os.path.join(out, TASK_FILE), rec)
+    return rec
+
+
+def read_summary(run_dir: str):
+    path = os.path.join(run_dir, "summary.json")
+    if not os.path.exists(path):
+        return None
+    try:
+        with open(path) as f:
+            return json.load(f)
+    except (OSError, ValueError):
+        return None
+
+
+def reusable(run_dir: str, settings: dict, keep_failed: bool = False):
+    """The stored record of a run folder that holds this run finished (or, with keep_failed,
+    a recorded blow-up) with the same settings; None if the run must be (re)done."""
+    summary = read_summary(run_dir)
+    if summary is None:
+        return None
+    done = summary.get("status") == "finished" and not os.path.exists(
+        os.path.join(run_dir, INCOMPLETE))
+    failed = keep_failed and summary.get("status") == "failed"
+    if not (done or failed):
+        return None
+    try:
+        with open(os.path.join(run_dir, "config.yaml")) as f:
+            cfg = yaml.safe_load(f) or {}
+    except (OSError, yaml.YAMLError):
+        return None
+    if _normal(cfg.get("settings") or {}) != _normal(settings):
+        return None
+    rec = {"summary": summary, "reused": True}
+    tf = os.path.join(run_dir, TASK_FILE)
+    if os.path.exists(tf):
+        try:
+            with open(tf) as f:
+                old = json.load(f)
+            rec.update(rc=old.get("rc"), process_time_s=old.get("process_time_s"),
+                       stderr_tail=old.get("stderr_tail", ""))
+        except (OSError, ValueError):
+            pass
+    return rec
+
+
+# ------------------------------------------------------------------ executors
+class LocalExecutor:
+    """--jobs concurrent runs on this machine.  Each run is its own process (the task starts
+    it), so a thread pool that waits on them is all concurrent.futures needs."""
+
+    def __init__(self, jobs: int):
+        self.pool = concurrent.futures.ThreadPoolExecutor(max_workers=max(1, jobs))
+
+    def map_unordered(self, fn, tasks):
+        futs = {self.pool.submit(fn, t): t for t in tasks}
+        try:
+            for f in concurrent.futures.as_completed(futs):
+                yield futs[f], f.result()
+        finally:
+            for f in futs:
+                f.cancel()
+
+    def close(self):
+        self.pool.shutdown(wait=True, cancel_futures=True)
+
+
+class DaskExecutor:
+    """The runs on a Dask distributed cluster: Client(address).submit(run_task, task).
+    A worker runs the same subprocess; --out must be a folder the workers can write (a shared
+    file system) for the run folders to be kept, the table is built from what the tasks
+    return either way."""
+
+    def __init__(self, address):
+        try:
+            from distributed import Client
+        except ImportError:
+            raise SettingError("--scheduler needs Dask: pip install 'isph-hump[dask]' "
+                               "(dask[distributed])") from None
+        self.client = Client(address)
+
+    def map_unordered(self, fn, tasks):
+        from distributed import as_completed
+        futs = {}
+        for t in tasks:
+            futs[self.client.submit(fn, t, pure=False, key=f"isph-run-{t['name']}-{time.time_ns()}")] = t
+        for f in as_completed(list(futs)):
+            yield futs[f], f.result()
+
+    def close(self):
+        self.client.close()
+
+
+# ------------------------------------------------------------------ the table
+def _num(v):
+    if isinstance(v, bool):
+        return int(v)
+    if isinstance(v, (int, float)):
+        return v
+    return None
+
+
+def build_rows(scene_name: str, tasks: list, records: dict, vary_keys: list,
+               extra_columns=()) -> tuple[list, list]:
+    """(columns, rows) of sweep.csv: settings, run cost, status, the scene's errors."""
+    metrics_seen = set()
+    for r in records.values():
+        for k, v in ((r.get("summary") or {}).get("metrics") or {}).items():
+            if _num(v) is not None:
+                metrics_seen.add(k)
+    hl = headline(scene_name, metrics_seen)
+    mcols = list(hl["columns"]) + [c for c in extra_columns if c not in hl["columns"]]
+    set_cols = list(vary_keys) + [k for k in KNOBS if k not in vary_keys]
+    columns = ["run", "status", "error"] + set_cols + RUN_COLUMNS + mcols + ["reused"]
+    rows = []
+    for t in tasks:
+        r = records.get(t["name"]) or {}
+        sm = r.get("summary") or {}
+        row = {"run": t["name"]}
+        for k in set_cols:
+            row[k] = format_value(t["settings"].get(k))
+        if not r:
+            row["status"], row["error"] = "not run", ""
+        elif sm.get("status") == "finished" and (r.get("reused") or r.get("rc") == 0):
+            row["status"], row["error"] = "finished", ""
+            if sm.get("metrics_error"):
+                row["error"] = "metrics: " + sm["metrics_error"]
+        else:
+            row["status"] = "failed"
+            row["error"] = sm.get("error") or _last_line(r.get("stderr_tail", "")) or \
+                f"exit code {r.get('rc')}"
+        parts = sm.get("particles") or {}
+        row["fluid_particles"] = parts.get("fluid")
+        row["steps"] = sm.get("steps")
+        row["t_end_reached"] = sm.get("t_end_reached")
+        row["wall_time_s"] = sm.get("wall_time_s")
+        row["process_time_s"] = r.get("process_time_s")
+        row["mean_cg_iterations"] = sm.get("mean_cg_iterations")
+        row["cg_non_converged_steps"] = sm.get("cg_non_converged_steps")
+        row["particle_steps_per_s"] = sm.get("particle_steps_per_s")
+        m = sm.get("metrics") or {}
+        for k in mcols:
+            row[k] = _num(m.get(k))
+        row["reused"] = int(bool(r.get("reused")))
+        rows.append(row)
+    return columns, rows
+
+
+def _last_line(text: str) -> str:
+    lines = [ln.strip() for ln in (text or "").splitlines() if ln.strip()]
+    err = [ln for ln in lines if "error" in ln.lower() or "stopped" in ln.lower()]
+    return (err or lines or [""])[-1][:300]
+
+
+def _cell(v):
+    if v is None:
+        return ""
+    if isinstance(v, float):
+        return "nan" if math.isnan(v) else f"{v:.6g}"
+    return str(v)
+
+
+def write_csv(path: str, columns: list, rows: list):
+    from app.output import atomic_write_text
+    import io
+    buf = io.StringIO()
+    w = csv.writer(buf, lineterminator="\n")
+    w.writerow(columns)
+    for r in rows:
+        w.writerow([_cell(r.get(c)) for c in columns])
+    atomic_write_text(path, buf.getvalue())
+
+
+# ------------------------------------------------------------------ Pareto front and plots
+def pareto_front(points) -> list:
+    """Indices of the non-dominated points of [(cost, error), ...] (both minimised), sorted
+    by cost.  A point is dominated when another is no worse in both and better in one; points
+    with a missing or non-finite coordinate take no part."""
+    ok = [i for i, (c, e) in enumerate(points)
+          if c is not None and e is not None and math.isfinite(c) and math.isfinite(e)]
+    front = []
+    for i in ok:
+        ci, ei = points[i]
+        dominated = any((points[j][0] <= ci and points[j][1] <= ei)
+                        and (points[j][0] < ci or points[j][1] < ei) for j in ok if j != i)
+        if not dominated:
+            front.append(i)
+    return sorted(front, key=lambda i: (points[i][0], points[i][1]))
+
+
+def _short_label(row, vary_keys):
+    return ",".join(f"{k}={row[k]}" for k in vary_keys) or row["run"]
+
+
+def _error_value(row, axis):
+    v = row.get(axis["key"])
+    if v is None or (isinstance(v, float) and not math.isfinite(v)):
+        return None
+    return float(v) * axis.get("scale", 1.0)
+
+
+def plot_pareto(path: str, scene_name: str, rows: list, axes_spec: list, vary_keys: list):
+    from app.plots import plt, save_figure
+    n = len(axes_spec)
+    fig, axs = plt.subplots(1, n, figsize=(6.5 * n, 5), squeeze=False)
+    for ax, spec in zip(axs[0], axes_spec):
+        pts, idx = [], []
+        failed = []
+        for i, r in enumerate(rows):
+            t, e = r.get("wall_time_s"), _error_value(r, spec)
+            if r["status"] == "finished" and t is not None and e is not None:
+                pts.append((float(t), e))
+                idx.append(i)
+            elif r["status"] != "not run":
+                failed.append(r)
+        if pts:
+            tr = (max(p[0] for p in pts) - min(p[0] for p in pts)) or 1.0
+            er = (max(p[1] for p in pts) - min(p[1] for p in pts)) or 1.0
+        for k, ((t, e), i) in enumerate(zip(pts, idx)):
+            ax.plot(t, e, "o", color="C0", ms=5)
+            near = sum(abs(t - pts[j][0]) < 0.04 * tr and abs(e - pts[j][1]) < 0.04 * er
+                       for j in range(k))          # stack the labels of crowded points
+            ax.annotate(_short_label(rows[i], vary_keys), (t, e), textcoords="offset points",
+                        xytext=(4, 3 - 9 * near), fontsize=7)
+        front = pareto_front(pts)
+        if front:
+            ax.plot([pts[k][0] for k in front], [pts[k][1] for k in front], "-", color="C3",
+                    lw=1.2, label="non-dominated runs", zorder=0)
+            ax.plot([pts[k][0] for k in front], [pts[k][1] for k in front], "o", color="C3",
+                    ms=7, mfc="none")
+        ref = spec.get("reference")
+        if ref:
+            ax.axhline(ref[1], color="0.5", ls="--", lw=0.8, label=ref[0])
+        for r in failed:           # a failed run: its wall time, drawn at the top edge
+            t = r.get("wall_time_s")
+            if t is None:
+                continue
+            ax.plot(t, 0.97, "x", color="C1", ms=8, transform=ax.get_xaxis_transform())
+            ax.annotate(_short_label(r, vary_keys) + " (failed)", (t, 0.97),
+                        xycoords=ax.get_xaxis_transform(), textcoords="offset points",
+                        xytext=(4, -10), fontsize=7, color="C1")
+        if pts and max(p[0] for p in pts) > 10 * min(p[0] for p in pts) > 0:
+            ax.set_xscale("log")
+        ax.set_xlabel("wall time of the run [s]")
+        ax.set_ylabel(spec["label"])
+        ax.grid(alpha=0.3)
+        if front or ref:
+            ax.legend(fontsize=8, loc="best")
+        if not pts:
+            ax.text(0.5, 0.5, "no finished run with this error", ha="center",
+                    transform=ax.transAxes, color="0.4")
+    fig.suptitle(f"{scene_name}: error against wall time ({len(rows)} runs)")
+    save_figure(fig, path)
+
+
+def plot_convergence(path: str, scene_name: str, rows: list, axes_spec: list,
+                     vary_keys: list):
+    from app.plots import plt, save_figure
+    others = [k for k in vary_keys if k != "dx"]
+    n = len(axes_spec)
+    fig, axs = plt.subplots(1, n, figsize=(6.5 * n, 5), squeeze=False)
+    for ax, spec in zip(axs[0], axes_spec):
+        groups = {}
+        for r in rows:
+            e = _error_value(r, spec)
+            if r["status"] != "finished" or e is None:
+                continue
+            key = tuple((k, r[k]) for k in others)
+            groups.setdefault(key, []).append((float(r["dx"]), e))
+        for gi, (key, pts) in enumerate(sorted(groups.items())):
+            pts.sort()
+            lab = ",".join(f"{k}={v}" for k, v in key) or "runs"
+            ax.plot([p[0] for p in pts], [p[1] for p in pts], "o-", color=f"C{gi % 10}",
+                    label=lab)
+        ref = spec.get("reference")
+        if ref:
+            ax.axhline(ref[1], color="0.5", ls="--", lw=0.8, label=ref[0])
+        ax.set_xlabel("particle spacing dx [m]")
+        ax.set_ylabel(spec["label"])
+        ax.invert_xaxis()           # finer to the right
+        ax.grid(alpha=0.3)
+        if groups or ref:
+            ax.legend(fontsize=8)
+        if not groups:
+            ax.text(0.5, 0.5, "no finished run with this error", ha="center",
+                    transform=ax.transAxes, color="0.4")
+    fig.suptitle(f"{scene_name}: error against particle spacing")
+    save_figure(fig, path)
+
+
+# ------------------------------------------------------------------ the sweep
+def source_root() -> str:
+    return os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
+
+
+def run_sweep(scene, vary: dict, sets: dict, out: str, jobs: int = 1, scheduler=None,
+              config: dict | None = None, threads: int = 1, arch: str = "cpu",
+              timeout: float | None = None, keep_failed: bool = False, error_key=None,
+              log=print, task_fn=None) -> dict:
+    """Plan, run what is not done yet, write sweep.csv and the plots.  Returns
+    {"tasks", "ran", "reused", "columns", "rows", "csv", "plots"}.  Raises SettingError
+    (before anything runs) for a bad grid."""
+    tasks = plan(scene, vary, sets, config)
+    out = os.path.abspath(out)
+    runs_dir = os.path.join(out, "runs")
+    os.makedirs(runs_dir, exist_ok=True)
+    scene_arg = getattr(scene, "source_path", None) or scene.name
+    records, todo = {}, []
+    for t in tasks:
+        t["out"] = os.path.join(runs_dir, t["name"])
+        rec = reusable(t["out"], t["settings"], keep_failed=keep_failed)
+        if rec is not None:
+            records[t["name"]] = rec
+        else:
+            todo.append({"name": t["name"], "scene": scene_arg, "out": t["out"],
+                         "overrides": t["overrides"], "threads": threads, "arch": arch,
+                         "timeout": timeout, "source_root": source_root()})
+    from app.output import write_yaml
+    write_yaml(os.path.join(out, "sweep.yaml"), {
+        "scene": scene.name, "vary": {k: [format_value(x) for x in v] for k, v in vary.items()},
+        "set": {k: format_value(v) for k, v in sets.items()}, "runs": len(tasks),
+        "executor": f"dask {scheduler}" if scheduler else f"local, {jobs} jobs",
+        "threads_per_run": threads, "command": " ".join(sys.argv)})
+    log(f"sweep {scene.name}: {len(tasks)} runs, {len(records)} already done, "
+        f"{len(todo)} to run" + (f" on {scheduler}" if scheduler and todo else
+                                 f" ({jobs} at a time)" if todo else ""))
+    ran = 0
+    if todo:
+        ex = DaskExecutor(scheduler) if scheduler else LocalExecutor(jobs)
+        try:
+            for k, (t, rec) in enumerate(ex.map_unordered(task_fn or run_task, todo), 1):
+                records[t["name"]] = rec
+                ran += 1
+                sm = rec.get("summary") or {}
+                st = sm.get("status") or f"failed (exit {rec.get('rc')})"
+                log(f"[{k}/{len(todo)}] {t['name']}: {st}, {rec['process_time_s']:.0f} s"
+                    + _brief(scene.name, sm))
+        finally:
+            ex.close()
+    columns, rows = build_rows(scene.name, tasks, records, list(vary),
+                               extra_columns=[error_key] if error_key else ())
+    csv_path = os.path.join(out, "sweep.csv")
+    write_csv(csv_path, columns, rows)
+    axes = list(headline(scene.name)["plot"])
+    if error_key:
+        axes = [a for a in axes if a["key"] == error_key] or \
+            [{"key": error_key, "label": error_key, "scale": 1.0}]
+    plots = []
+    if axes:
+        plot_pareto(os.path.join(out, "pareto.png"), scene.name, rows, axes, list(vary))
+        plot_convergence(os.path.join(out, "convergence.png"), scene.name, rows, axes,
+                         list(vary))
+        plots = ["pareto.png", "convergence.png"]
+    n_fail = sum(r["status"] != "finished" for r in rows)
+    log(f"wrote {csv_path}" + (f", {', '.join(plots)}" if plots else " (no error axis: no plots)")
+        + f": {len(rows) - n_fail} finished, {n_fail} failed")
+    return {"tasks": tasks, "ran": ran, "reused": len(tasks) - ran, "columns": columns,
+            "rows": rows, "csv": csv_path, "plots": plots}
+
+
+def _brief(scene_name, summary):
+    m = summary.get("metrics") or {}
+    parts = []
+    for a in headline(scene_name)["plot"]:
+        v = _num(m.get(a["key"]))
+        if v is not None:
+            parts.append(f"{a['key']} {v * a.get('scale', 1.0):.3g}")
+    return (", " + ", ".join(parts)) if parts else ""
+
+
+# ------------------------------------------------------------------ command line
+def cmd_sweep(a):
+    from app.cli import load_config, parse_sets
+    from scenes import get_scene
+    scene = get_scene(a.scene)
+    if a.scene.endswith(".py"):
+        scene.source_path = os.path.abspath(a.scene)
+    if a.jobs < 1:
+        raise SettingError(f"--jobs must be at least 1, got {a.jobs}")
+    vary = parse_vary(a.vary)
+    res = run_sweep(scene, vary, parse_sets(a.set), a.out or os.path.join("sweeps", scene.name),
+                    jobs=a.jobs, scheduler=a.scheduler, config=load_config(a.config),
+                    threads=a.threads, arch=a.arch, timeout=a.timeout,
+                    keep_failed=a.keep_failed, error_key=a.error)
+    return 0 if all(r["status"] == "finished" for r in res["rows"]) or a.allow_failed else 1
+
+
+def add_sweep_parser(sub):
+    w = sub.add_parser("sweep", help="run a grid of settings; table and plots of error "
+                       "against cost", description=__doc__.split("\n\n")[0],
+                       formatter_class=argparse.RawDescriptionHelpFormatter)
+    w.add_argument("scene", help="scene name (isph scenes) or a path to a scene .py file")
+    w.add_argument("--vary", action="append", metavar="KEY=V1,V2,...",
+                   help="a setting and its values (YAML each; repeat for a grid)")
+    w.add_argument("--set", action="append", metavar="KEY=VALUE",
+                   help="a setting fixed for every run (YAML value)")
+    w.add_argument("--config", metavar="FILE.yaml", help="settings file for every run")
+    w.add_argument("--out", metavar="DIR", help="sweep folder (default sweeps/SCENE)")
+    w.add_argument("--jobs", type=int, default=1, help="runs at a time on this machine")
+    w.add_argument("--threads", type=int, default=1, help="Taichi CPU threads per run")
+    w.add_argument("--scheduler", metavar="ADDRESS",
+                   help="run on a Dask distributed cluster (e.g. tcp://host:8786)")
+    w.add_argument("--arch", default="cpu", choices=["cpu", "cuda", "gpu", "vulkan"])
+    w.add_argument("--timeout", type=float, default=None, metavar="S",
+                   help="kill a run after S seconds (recorded as failed)")
+    w.add_argument("--keep-failed", action="store_true",
+                   help="do not rerun a run that failed (blew up) before")
+    w.add_argument("--error", metavar="METRIC",
+                   help="plot this metric instead of the scene's headline errors")
+    w.add_argument("--allow-failed", action="store_true",
+                   help="exit 0 even when some runs failed")
+    w.set_defaults(fn=cmd_sweep)
+    return w

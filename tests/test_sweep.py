@@ -1,0 +1,138 @@
+"""`isph sweep`: grid expansion, bad input before any run, the table, resuming, the Pareto
+front, and the Dask executor (tiny dam-break runs, about 5 s each)."""
+import csv
+import math
+import os
+
+import pytest
+
+from app.cli import main
+from app.sweep import (expand_grid, pareto_front, parse_vary, plan, run_name, run_sweep,
+                       yaml_value)
+from scenes import get_scene
+from scenes.base import SettingError
+
+TINY = {"dx": 0.01, "t_end": 0.05}          # 66 fluid particles, 30 steps
+
+
+def read_rows(path):
+    with open(path, newline="") as f:
+        return list(csv.DictReader(f))
+
+
+def test_grid_expansion_and_names():
+    vary = parse_vary(["dx=0.02,0.014,0.01", "cg_tol=1e-3,1e-6", "dt=null,0.003"])
+    assert vary == {"dx": [0.02, 0.014, 0.01], "cg_tol": [1e-3, 1e-6], "dt": [None, 0.003]}
+    grid = expand_grid(vary)
+    assert len(grid) == 12 and len({run_name(p) for p in grid}) == 12
+    assert grid[0] == {"dx": 0.02, "cg_tol": 1e-3, "dt": None}
+    assert grid[-1] == {"dx": 0.01, "cg_tol": 1e-6, "dt": 0.003}
+    assert run_name(grid[0]) == "dx=0.02,cg_tol=0.001,dt=null"
+    assert expand_grid({}) == [{}]
+    # every knob of the study is an ordinary setting; names use the scene's typed values
+    knobs = parse_vary(["courant=0.1,0.25", "beta=0.95,0.99", "h_over_dx=1.2,1.5",
+                        "precision=f32,f64", "shifting=0,2"])
+    tasks = plan(get_scene("dambreak"), knobs, {"t_end": 0.05})
+    assert len(tasks) == 32
+    assert tasks[0]["name"] == "courant=0.1,beta=0.95,h_over_dx=1.2,precision=f32,shifting=0.0"
+    assert tasks[0]["settings"]["precision"] == "f32" and tasks[0]["settings"]["t_end"] == 0.05
+    # a --set value round-trips through YAML exactly
+    import yaml
+    for v in (1e-6, 0.014, None, "f32", 2.0, [0.1, 0.2], True):
+        assert yaml.safe_load(yaml_value(v)) == v
+
+
+@pytest.mark.parametrize("args, fragment", [
+    (["--vary", "dxx=0.01,0.02"], "unknown setting 'dxx'"),
+    (["--vary", "dx=0.01,-0.02"], "run dx=-0.02: setting 'dx' = -0.02 is out of range"),
+    (["--vary", "precision=f32,f16"], "setting 'precision' must be one of"),
+    (["--vary", "cg_tol=1e-3,0.001"], "listed twice"),
+    (["--vary", "dx=0.01", "--set", "dx=0.02"], "both by --set and by --vary"),
+    (["--vary", "dx"], "--vary expects key=value1,value2"),
+])
+def test_bad_vary_fails_before_any_run(tmp_path, capsys, args, fragment):
+    out = tmp_path / "sw"
+    assert main(["sweep", "dambreak", "--out", str(out)] + args) == 2
+    assert fragment in capsys.readouterr().err
+    assert not out.exists()
+
+
+def test_pareto_front_on_hand_made_points():
+    pts = [(1.0, 10.0),      # 0 fastest
+           (2.0, 8.0),       # 1 front
+           (2.5, 9.0),       # 2 dominated by 1
+           (4.0, 8.0),       # 3 dominated by 1 (same error, slower)
+           (5.0, 3.0),       # 4 front
+           (6.0, 3.0),       # 5 dominated by 4
+           (7.0, 1.0),       # 6 most accurate
+           (3.0, float("nan")), (None, 1.0)]     # not comparable: left out
+    assert pareto_front(pts) == [0, 1, 4, 6]
+    assert pareto_front([(1.0, 1.0), (1.0, 1.0)]) == [0, 1]     # ties dominate nothing
+    assert pareto_front([]) == []
+
+
+def test_sweep_table_and_resume(tmp_path):
+    out = tmp_path / "sw"
+    sets = dict(TINY)
+    sets.pop("dx")
+    scene = get_scene("dambreak")
+    vary = parse_vary(["dx=0.01,0.012", "cg_tol=1e-3"])
+    res = run_sweep(scene, vary, sets, str(out), jobs=2, log=lambda *a: None)
+    assert res["ran"] == 2 and res["reused"] == 0
+    rows = read_rows(out / "sweep.csv")
+    assert [r["run"] for r in rows] == ["dx=0.01,cg_tol=0.001", "dx=0.012,cg_tol=0.001"]
+    for col in ("status", "error", "dx", "cg_tol", "dt", "courant", "beta", "h_over_dx",
+                "precision", "shifting", "fluid_particles", "steps", "wall_time_s",
+                "mean_cg_iterations", "particle_steps_per_s", "front_mean_rel_error"):
+        assert col in rows[0], col
+    for r in rows:
+        assert r["status"] == "finished" and r["error"] == ""
+        assert int(r["fluid_particles"]) > 0 and int(r["steps"]) > 0
+        for col in ("wall_time_s", "mean_cg_iterations", "particle_steps_per_s",
+                    "front_mean_rel_error"):
+            assert math.isfinite(float(r[col])) and float(r[col]) > 0, col
+        assert r["dt"] == "null" and float(r["cg_tol"]) == 1e-3
+    assert int(rows[0]["fluid_particles"]) > int(rows[1]["fluid_particles"])
+    assert (out / "pareto.png").stat().st_size > 0 and (out / "convergence.png").exists()
+    run0 = out / "runs" / "dx=0.01,cg_tol=0.001"
+    assert (run0 / "summary.json").exists() and not (run0 / "INCOMPLETE").exists()
+    stamp = (run0 / "summary.json").stat().st_mtime_ns
+
+    # the same command again: nothing runs, the table is rebuilt
+    (out / "sweep.csv").unlink()
+    assert main(["sweep", "dambreak", "--vary", "dx=0.01,0.012", "--vary", "cg_tol=1e-3",
+                 "--set", "t_end=0.05", "--out", str(out)]) == 0
+    assert (run0 / "summary.json").stat().st_mtime_ns == stamp
+    assert read_rows(out / "sweep.csv")[0]["reused"] == "1"
+
+    # a run folder left INCOMPLETE, or one of other settings, is run again; the rest is kept
+    (run0 / "INCOMPLETE").write_text("interrupted\n")
+    calls = []
+
+    def fake_task(task):            # stands in for the subprocess: counts what would run
+        calls.append(task["name"])
+        return {"name": task["name"], "rc": 1, "process_time_s": 0.0, "summary": None,
+                "stderr_tail": "isph: error: fake\n"}
+    res = run_sweep(scene, vary, sets, str(out), log=lambda *a: None, task_fn=fake_task)
+    assert calls == ["dx=0.01,cg_tol=0.001"] and res["reused"] == 1
+    assert res["rows"][0]["status"] == "failed" and "fake" in res["rows"][0]["error"]
+    calls.clear()
+    run_sweep(scene, vary, {"t_end": 0.04}, str(out), log=lambda *a: None, task_fn=fake_task)
+    assert sorted(calls) == ["dx=0.01,cg_tol=0.001", "dx=0.012,cg_tol=0.001"]
+
+
+def test_sweep_on_a_dask_cluster(tmp_path):
+    distributed = pytest.importorskip("distributed")
+    out = tmp_path / "sw"
+    with distributed.LocalCluster(n_workers=1, threads_per_worker=2, processes=False,
+                                  dashboard_address=None) as cluster:
+        rc = main(["sweep", "dambreak", "--vary", "dt=null,0.003", "--set", "dx=0.01",
+                   "--set", "t_end=0.05", "--out", str(out),
+                   "--scheduler", cluster.scheduler_address])
+    assert rc == 0
+    rows = read_rows(out / "sweep.csv")
+    assert [r["run"] for r in rows] == ["dt=null", "dt=0.003"]
+    assert all(r["status"] == "finished" for r in rows)
+    assert int(rows[1]["steps"]) == 17          # ceil(0.05 / 0.003) fixed steps
+    assert all(float(r["front_mean_rel_error"]) > 0 for r in rows)
+    assert os.path.exists(out / "runs" / "dt=0.003" / "sweep_task.json")
