@@ -40,19 +40,12 @@ def load_config(path):
     return d
 
 
-def cmd_run(a):
-    from app.runner import run_scene
-    from app.simulation import BlowUp
-    scene = get_scene(a.scene)
-    s = scene.resolve(load_config(a.config), parse_sets(a.set))
-    out = a.out or os.path.join("runs", scene.name)
-    try:
-        summary = run_scene(scene, s, out, force=a.force, arch=a.arch, threads=a.threads,
-                            quiet=a.quiet)
-    except BlowUp as e:
-        print(f"isph: the run stopped: {e}\nisph: the last good state is in "
-              f"{os.path.join(out, 'last_good.npz')}", file=sys.stderr)
-        return 3
+def _scene_source(arg):
+    """What config.yaml records so that `isph resume` finds the scene again."""
+    return os.path.abspath(arg) if arg.endswith(".py") else arg
+
+
+def _print_done(out, summary):
     print(f"wrote {out}: {summary['steps']} steps, {summary['wall_time_s']:.1f} s wall, "
           f"{summary['particle_steps_per_s']:.3g} particle-steps/s, "
           f"mean CG iterations {summary['mean_cg_iterations']:.1f}")
@@ -61,6 +54,41 @@ def cmd_run(a):
         if isinstance(v, (int, float)) and not isinstance(v, bool):
             print(f"  {k}: {v:.4g}")
     return 0
+
+
+def _guarded(out, fn):
+    """Run fn() -> summary; a blow-up or an interruption becomes a message and an exit code."""
+    from app.runner import Interrupted
+    from app.simulation import BlowUp
+    try:
+        summary = fn()
+    except BlowUp as e:
+        print(f"isph: the run stopped: {e}\nisph: the last good state is in "
+              f"{os.path.join(out, 'last_good.npz')}", file=sys.stderr)
+        return 3
+    except Interrupted as e:
+        print(f"isph: interrupted: {e}\nisph: continue it with `isph resume {out}`",
+              file=sys.stderr)
+        return 128 + (e.signum or 2)
+    return _print_done(out, summary)
+
+
+def cmd_run(a):
+    from app.recording import recording_attachments
+    from app.runner import run_scene
+    scene = get_scene(a.scene)
+    s = scene.resolve(load_config(a.config), parse_sets(a.set))
+    out = a.out or os.path.join("runs", scene.name)
+    attach = recording_attachments(a)
+    return _guarded(out, lambda: run_scene(scene, s, out, force=a.force, arch=a.arch,
+                                           threads=a.threads, quiet=a.quiet,
+                                           scene_source=_scene_source(a.scene), attach=attach))
+
+
+def cmd_resume(a):
+    from app.runner import resume_run
+    return _guarded(a.run_dir, lambda: resume_run(a.run_dir, t_end=a.t_end, arch=a.arch,
+                                                  threads=a.threads, quiet=a.quiet))
 
 
 def cmd_scenes(a):
@@ -92,6 +120,8 @@ def cmd_report(a):
 
 
 def build_parser():
+    from app.gui import add_gui_parser
+    from app.recording import add_record_options
     p = argparse.ArgumentParser(prog="isph", description="2D ISPH dam-break simulations on Taichi")
     sub = p.add_subparsers(dest="cmd", required=True)
     r = sub.add_parser("run", help="run a scene headless into an output folder")
@@ -103,7 +133,20 @@ def build_parser():
     r.add_argument("--arch", default="cpu", choices=["cpu", "cuda", "gpu", "vulkan"])
     r.add_argument("--threads", type=int, default=None, help="CPU threads (default: all)")
     r.add_argument("--quiet", action="store_true", help="no progress line")
+    add_record_options(r)
     r.set_defaults(fn=cmd_run)
+    rs = sub.add_parser("resume", help="continue an interrupted run from its checkpoint",
+                        description="Continue a run from RUN_DIR/checkpoint.npz (written every "
+                        "checkpoint_wall_s seconds of wall clock, every checkpoint_interval "
+                        "simulated seconds if set, at the end, and on Ctrl-C/SIGTERM). The "
+                        "streams are cut back to the checkpoint and appended to.")
+    rs.add_argument("run_dir")
+    rs.add_argument("--t-end", type=float, default=None,
+                    help="a new end time (to run a finished run further)")
+    rs.add_argument("--arch", default="cpu", choices=["cpu", "cuda", "gpu", "vulkan"])
+    rs.add_argument("--threads", type=int, default=None)
+    rs.add_argument("--quiet", action="store_true")
+    rs.set_defaults(fn=cmd_resume)
     sc = sub.add_parser("scenes", help="list scenes and their settings")
     sc.add_argument("-v", "--verbose", action="store_true", help="every setting with its range")
     sc.set_defaults(fn=cmd_scenes)
@@ -117,6 +160,7 @@ def build_parser():
     rp = sub.add_parser("report", help="rebuild a run's report from its folder")
     rp.add_argument("run_dir")
     rp.set_defaults(fn=cmd_report)
+    add_gui_parser(sub)
     from app.sweep import add_sweep_parser; add_sweep_parser(sub)  # noqa: E702
     return p
 

@@ -1,22 +1,26 @@
 """Run a scene headless into an output folder (the contract of the engine issue)."""
 from __future__ import annotations
 
+import json
 import os
 import shutil
+import signal
 import subprocess
 import sys
+import threading
 import time
 
 import numpy as np
 
 from app.gauges import surface_elevation
 from app.output import CsvStream, read_csv, snapshot_arrays, write_json, write_npz, write_yaml
-from app.simulation import BlowUp, IterationInterval, Simulation, TimeInterval
+from app.simulation import BlowUp, IterationInterval, Simulation, TimeInterval, WallInterval
 from scenes.base import SOLVER_KEYS
 
 LOG_COLUMNS = ["step", "t", "dt", "cg_iterations", "cg_residual", "cg_converged", "n_fluid",
                "n_free_surface", "max_speed", "kinetic_energy", "wall_s", "removed", "removed_mass"]
 INCOMPLETE = "INCOMPLETE"
+CHECKPOINT = "checkpoint.npz"
 
 
 class RunData:
@@ -118,184 +122,346 @@ def prepare_out_dir(out_dir: str, force: bool):
     os.makedirs(os.path.join(out_dir, "snapshots"), exist_ok=True)
 
 
+class Interrupted(RuntimeError):
+    """The run stopped on SIGINT/SIGTERM after writing a checkpoint; `isph resume` continues it."""
+
+    def __init__(self, signum: int, t: float, out_dir: str):
+        self.signum, self.t, self.out_dir = signum, t, out_dir
+        name = signal.Signals(signum).name if signum else "a stop request"
+        super().__init__(f"{name} at t = {t:.6g} s; checkpoint written to "
+                         f"{os.path.join(out_dir, CHECKPOINT)}")
+
+
 def run_scene(scene, s: dict, out_dir: str, force: bool = False, arch: str = "cpu",
               threads: int | None = None, quiet: bool = False, make_report: bool = True,
-              extra_callbacks=None, attach=()) -> dict:
+              extra_callbacks=None, attach=(), scene_source: str | None = None) -> dict:
     """Run `scene` with resolved settings `s` into out_dir; returns the summary dict.
-    Raises BlowUp (after writing what the run had) if the run blew up.
+    Raises BlowUp (after writing what the run had) if the run blew up, Interrupted (after
+    writing a checkpoint) on SIGINT/SIGTERM.
 
     extra_callbacks: {name: (fn(sim), schedule)} added to the Simulation.
     attach: callables attach(sim, scene, s, ps, out_dir), called once the standard writers
-    are in place; each may add callbacks and finalizers (the recorder does)."""
-    import taichi as ti
+    are in place; each may add callbacks and finalizers (the recorder does).
+    scene_source: what `isph resume` passes to get_scene (default the scene's name)."""
     prepare_out_dir(out_dir, force)
-    marker = os.path.join(out_dir, INCOMPLETE)
-    with open(marker, "w") as f:
-        f.write("this run has not finished; its files are not a result\n")
+    return SceneRun(scene, s, out_dir, arch=arch, threads=threads, quiet=quiet,
+                    make_report=make_report, extra_callbacks=extra_callbacks, attach=attach,
+                    scene_source=scene_source).execute()
 
-    t_setup = time.perf_counter()
-    solver, ps, used_arch = make_solver(scene, s, arch=arch, threads=threads)
-    config = {"scene": scene.name, "settings": s, "taichi_version": ".".join(map(str, ti.__version__)),
-              "arch": used_arch, "git_revision": git_revision(),
-              "particles": ps.counts(), "command": " ".join(sys.argv)}
-    write_yaml(os.path.join(out_dir, "config.yaml"), config)
 
-    sim = Simulation(solver, s["t_end"])
-    log = CsvStream(os.path.join(out_dir, "log.csv"), LOG_COLUMNS)
+def resume_run(run_dir: str, t_end: float | None = None, arch: str = "cpu",
+               threads: int | None = None, quiet: bool = False, attach=()) -> dict:
+    """Continue a run from its checkpoint (after an interruption, or past its t_end)."""
+    import yaml
 
-    def write_log(sim):
+    from scenes import get_scene
+    from scenes.base import SettingError
+    cfg_path, ck_path = os.path.join(run_dir, "config.yaml"), os.path.join(run_dir, CHECKPOINT)
+    if not os.path.exists(cfg_path):
+        raise SettingError(f"{run_dir} holds no run (no config.yaml)")
+    if not os.path.exists(ck_path):
+        raise SettingError(f"{run_dir} holds no checkpoint ({CHECKPOINT}); it cannot be resumed")
+    with open(cfg_path) as f:
+        config = yaml.safe_load(f)
+    scene = get_scene(config.get("scene_source") or config["scene"])
+    s = scene.resolve(config["settings"], {} if t_end is None else {"t_end": t_end})
+    ck = load_checkpoint(ck_path)
+    if ck["solver"]["t"] >= s["t_end"] - 1e-12:
+        raise SettingError(f"the run in {run_dir} already reached t = {float(ck['solver']['t']):.6g} s "
+                           f"(t_end {s['t_end']:g} s); give a later --t-end to continue it")
+    return SceneRun(scene, s, run_dir, arch=arch, threads=threads, quiet=quiet, attach=attach,
+                    scene_source=config.get("scene_source"), checkpoint=ck,
+                    config=config).execute()
+
+
+def load_checkpoint(path: str) -> dict:
+    with np.load(path, allow_pickle=False) as z:
+        meta = json.loads(str(z["meta"]))
+        solver = {k: z[k] for k in z.files if k != "meta"}
+    return {"meta": meta, "solver": solver}
+
+
+class SceneRun:
+    """One run of a scene into its folder: the writers (log, snapshots, gauges, probes,
+    profiles), checkpoints, signal handling, the summary and the report.  With `checkpoint`
+    it continues a run: the solver and loop state are restored, the CSV streams are cut back
+    to what they held at the checkpoint and appended to, later snapshots are dropped."""
+
+    def __init__(self, scene, s, out_dir, arch="cpu", threads=None, quiet=False,
+                 make_report=True, extra_callbacks=None, attach=(), scene_source=None,
+                 checkpoint=None, config=None):
+        self.scene, self.s, self.out_dir = scene, s, out_dir
+        self.arch, self.threads, self.quiet = arch, threads, quiet
+        self.make_report = make_report
+        self.extra_callbacks, self.attach = extra_callbacks or {}, attach or ()
+        self.scene_source = scene_source or scene.name
+        self.ck = checkpoint
+        self.config = config
+        self.streams = {}
+        self.offsets = checkpoint["meta"]["offsets"] if checkpoint else {}
+        self.snap_count = checkpoint["meta"]["snap_count"] if checkpoint else 0
+        self.profile_k = checkpoint["meta"]["profile_k"] if checkpoint else 0
+        self.phase_totals = dict(checkpoint["meta"]["phase_totals"]) if checkpoint else {}
+        self.cache = {"step": -1, "state": None}
+        self.last_good = {"state": None, "t": 0.0}
+
+    # ------------------------------------------------------------ helpers
+    def path(self, *p):
+        return os.path.join(self.out_dir, *p)
+
+    def stream(self, key, filename, columns):
+        """A CSV stream, opened at its first use. Resuming, a stream the checkpoint knew is
+        cut back to its size then and appended to; one it did not know starts afresh."""
+        st = self.streams.get(key)
+        if st is None:
+            path = self.path(filename)
+            off = self.offsets.get(key)
+            if off is not None and os.path.exists(path):
+                with open(path, "r+b") as f:
+                    f.truncate(off)
+                st = CsvStream(path, columns, append=True)
+            else:
+                st = CsvStream(path, columns)
+            self.streams[key] = st
+        return st
+
+    def current_state(self):
+        """solver.state() once per step, shared by every callback that fires on it."""
+        if self.cache["step"] != self.solver.step_count:
+            self.cache["step"], self.cache["state"] = self.solver.step_count, self.solver.state()
+        return self.cache["state"]
+
+    # ------------------------------------------------------------ writers (callbacks)
+    def write_log(self, sim):
         i = sim.last_info
         if i is None:
             return
-        log.write(dict(step=i.step, t=i.t, dt=i.dt, cg_iterations=i.cg_iterations,
-                       cg_residual=i.cg_residual, cg_converged=int(i.cg_converged),
-                       n_fluid=i.n_fluid, n_free_surface=i.n_free_surface,
-                       max_speed=i.max_speed, kinetic_energy=i.kinetic_energy,
-                       wall_s=sim.wall_time, removed=solver.removed_total,
-                       removed_mass=solver.removed_total * solver.mass_val))
-    sim.add_callback("log", write_log, IterationInterval(s["log_every"]))
+        solver = self.solver
+        self.stream("log", "log.csv", LOG_COLUMNS).write(dict(
+            step=i.step, t=i.t, dt=i.dt, cg_iterations=i.cg_iterations,
+            cg_residual=i.cg_residual, cg_converged=int(i.cg_converged), n_fluid=i.n_fluid,
+            n_free_surface=i.n_free_surface, max_speed=i.max_speed,
+            kinetic_energy=i.kinetic_energy, wall_s=sim.wall_time, removed=solver.removed_total,
+            removed_mass=solver.removed_total * solver.mass_val))
 
-    # per-phase timings, summed
-    phase_totals = {}
-
-    def add_timings(sim):
+    def add_timings(self, sim):
         if sim.last_info:
             for k, v in sim.last_info.timings.items():
-                phase_totals[k] = phase_totals.get(k, 0.0) + v
-    sim.add_callback("timings", add_timings, IterationInterval(1))
+                self.phase_totals[k] = self.phase_totals.get(k, 0.0) + v
 
-    cache = {"step": -1, "state": None}
+    def write_snapshot(self, sim):
+        st = self.current_state()
+        write_npz(self.path("snapshots", f"{self.snap_count:06d}.npz"),
+                  **snapshot_arrays(st, self.solver.t))
+        self.snap_count += 1
+        self.last_good["state"], self.last_good["t"] = st, self.solver.t
 
-    def current_state():
-        """solver.state() once per step, shared by every callback that fires on it."""
-        if cache["step"] != solver.step_count:
-            cache["step"], cache["state"] = solver.step_count, solver.state()
-        return cache["state"]
+    def keep_good(self, sim):       # the last good state, kept for a blow-up diagnostic
+        self.last_good["state"], self.last_good["t"] = self.current_state(), self.solver.t
 
-    snap_count = [0]
-    last_state = {"state": None, "t": 0.0}
+    def write_gauges(self, sim):
+        st, s = self.current_state(), self.s
+        row = {"t": self.solver.t}
+        for name, xg in self.gauges.items():
+            row[name] = surface_elevation(xg, st, s["dx"], self.h,
+                                          bed=float(self.scene.bed_elevation(s, xg)))
+        self.stream("gauges", "gauges.csv", ["t"] + list(self.gauges)).write(row)
 
-    def write_snapshot(sim):
-        st = current_state()
-        write_npz(os.path.join(out_dir, "snapshots", f"{snap_count[0]:06d}.npz"),
-                  **snapshot_arrays(st, solver.t))
-        snap_count[0] += 1
-        last_state["state"], last_state["t"] = st, solver.t
-    sim.add_callback("snapshots", write_snapshot, TimeInterval(s["output_interval"]))
+    def write_probes(self, sim):
+        vals = self.scene.probes(self.s, self.current_state())
+        if vals:
+            self.stream("probes", "probes.csv", ["t"] + list(vals)).write(
+                {"t": self.solver.t, **vals})
 
-    def keep_good(sim):       # the last good state, kept for a blow-up diagnostic
-        last_state["state"], last_state["t"] = current_state(), solver.t
-    sim.add_callback("keep_good", keep_good, IterationInterval(50))
+    def write_profiles(self, sim):
+        s, solver = self.s, self.solver
+        while self.profile_k < len(self.ptimes) and solver.t + 1e-12 >= self.ptimes[self.profile_k]:
+            self.profile_k += 1
+            st = self.current_state()
+            for xp in self.pxs:
+                hh = surface_elevation(xp, st, s["dx"], self.h,
+                                       bed=float(self.scene.bed_elevation(s, xp)))
+                row = self.scene.profile_row(s, solver.t, float(xp), hh)
+                self.stream("profiles", "profiles.csv", list(row)).write(row)
+            self.streams["profiles"].flush()
 
-    gauges = scene.gauges(s)
-    h = s["h_over_dx"] * s["dx"]
-    gstream = None
-    if gauges:
-        cols = ["t"] + list(gauges)
-        gstream = CsvStream(os.path.join(out_dir, "gauges.csv"), cols)
+    def write_checkpoint(self, sim):
+        """solver state + loop state + the size of every stream, written atomically."""
+        for st in self.streams.values():
+            st.flush()
+        meta = {"t": self.solver.t, "step": self.solver.step_count, "sim": sim.checkpoint_state(),
+                "offsets": {k: st.f.tell() for k, st in self.streams.items()},
+                "snap_count": self.snap_count, "profile_k": self.profile_k,
+                "phase_totals": self.phase_totals}
+        write_npz(self.path(CHECKPOINT), meta=np.array(json.dumps(meta)), **self.solver.checkpoint())
 
-        def write_gauges(sim):
-            st = current_state()
-            row = {"t": solver.t}
-            for name, xg in gauges.items():
-                row[name] = surface_elevation(xg, st, s["dx"], h, bed=float(scene.bed_elevation(s, xg)))
-            gstream.write(row)
-        sim.add_callback("gauges", write_gauges, TimeInterval(s["gauge_interval"]))
+    # ------------------------------------------------------------ the run
+    def _write_config(self, ps, used_arch):
+        import taichi as ti
+        run_info = {"taichi_version": ".".join(map(str, ti.__version__)), "arch": used_arch,
+                    "git_revision": git_revision(), "command": " ".join(sys.argv)}
+        if self.config is None:
+            self.config = {"scene": self.scene.name, "scene_source": self.scene_source,
+                           "settings": self.s, **run_info, "particles": ps.counts()}
+        else:       # a resumed run: the original settings stay, each resume is recorded
+            self.config["settings"] = self.s
+            self.config.setdefault("resumes", []).append(
+                {"from_t": float(self.ck["solver"]["t"]), **run_info})
+        write_yaml(self.path("config.yaml"), self.config)
 
-    pstream = {"s": None}
+    def _remove_later_snapshots(self):
+        d = self.path("snapshots")
+        os.makedirs(d, exist_ok=True)
+        for f in os.listdir(d):
+            if f.endswith(".npz") and f[:-4].isdigit() and int(f[:-4]) >= self.snap_count:
+                os.remove(os.path.join(d, f))
 
-    def write_probes(sim):
-        vals = scene.probes(s, current_state())
-        if not vals:
-            return
-        if pstream["s"] is None:
-            pstream["s"] = CsvStream(os.path.join(out_dir, "probes.csv"), ["t"] + list(vals))
-        pstream["s"].write({"t": solver.t, **vals})
-    sim.add_callback("probes", write_probes, TimeInterval(s["gauge_interval"]))
-
-    ptimes = sorted(scene.profile_times(s))
-    pxs = np.asarray(scene.profile_x(s), dtype=float)
-    prof = {"stream": None, "k": 0}
-    if ptimes and len(pxs):
-        def write_profiles(sim):
-            while prof["k"] < len(ptimes) and solver.t + 1e-12 >= ptimes[prof["k"]]:
-                prof["k"] += 1
-                st = current_state()
-                for xp in pxs:
-                    hh = surface_elevation(xp, st, s["dx"], h, bed=float(scene.bed_elevation(s, xp)))
-                    row = scene.profile_row(s, solver.t, float(xp), hh)
-                    if prof["stream"] is None:
-                        prof["stream"] = CsvStream(os.path.join(out_dir, "profiles.csv"), list(row))
-                    prof["stream"].write(row)
-                prof["stream"].flush()
-        sim.add_callback("profiles", write_profiles, IterationInterval(1))
-
-    progress = Progress(s["t_end"], quiet=quiet)
-    sim.add_callback("progress", progress, IterationInterval(1))
-    for name, (fn, sched) in (extra_callbacks or {}).items():
-        sim.add_callback(name, fn, sched)
-    for fn in attach or ():
-        fn(sim, scene, s, ps, out_dir)
-
-    setup_s = time.perf_counter() - t_setup
-    error = None
-    try:
-        sim.run()
-    except BlowUp as e:
-        error = str(e)
-    finally:
-        log.close()
-        if gstream:
-            gstream.close()
-        if pstream["s"]:
-            pstream["s"].close()
-        if prof["stream"]:
-            prof["stream"].close()
-    progress(sim, force=True)
-
-    final = last_state["state"] if error else solver.state()
-    final_t = last_state["t"] if error else solver.t
-    if final is not None:
-        write_npz(os.path.join(out_dir, "last_good.npz" if error else "final.npz"),
-                  **snapshot_arrays(final, final_t))
-
-    steps = solver.step_count
-    n_all = int(ps.n)
-    n_fluid = ps.count(0)
-    run = RunData(out_dir, final_state=final)
-    cg = run.log.get("cg_iterations", np.array([]))
-    summary = {
-        "scene": scene.name, "status": "failed" if error else "finished", "error": error,
-        "t_end_reached": final_t, "particles": ps.counts(), "steps": steps,
-        "wall_time_s": sim.wall_time, "setup_time_s": setup_s,
-        "particle_steps_per_s": n_fluid * steps / sim.wall_time if sim.wall_time > 0 else None,
-        "all_particle_steps_per_s": n_all * steps / sim.wall_time if sim.wall_time > 0 else None,
-        "mean_cg_iterations": float(cg.mean()) if len(cg) else None,
-        "max_cg_iterations": int(cg.max()) if len(cg) else None,
-        "cg_non_converged_steps": sim.cg_failures_total,
-        "removed_particles": int(solver.removed_total),
-        "phase_time_per_step_ms": {k: 1e3 * v / max(steps, 1) for k, v in phase_totals.items()},
-    }
-    if not error:
-        try:
-            summary["metrics"] = scene.metrics(s, run)
-        except Exception as e:      # a metric that cannot be computed is reported, not hidden
-            summary["metrics_error"] = f"{type(e).__name__}: {e}"
-    write_json(os.path.join(out_dir, "summary.json"), summary)
-    if final is not None:
-        try:
-            from app.plots import plot_pressure
-            plot_pressure(final, os.path.join(out_dir, "final.png"),
-                          title=f"{scene.name}: t = {final_t:.3f} s" + (" (last good state)" if error else ""),
-                          outlines=ps.outlines)
-        except Exception as e:
-            summary["plot_error"] = str(e)
-    if make_report and not error:
-        scene.report(s, run, out_dir)
-    if not error:
-        os.remove(marker)
-    else:
+    def execute(self) -> dict:
+        s, scene = self.s, self.scene
+        marker = self.path(INCOMPLETE)
         with open(marker, "w") as f:
-            f.write(f"this run failed: {error}\n")
-        raise BlowUp(error)
-    return summary
+            f.write("this run has not finished; its files are not a result\n")
+        t_setup = time.perf_counter()
+        self.solver, ps, used_arch = make_solver(scene, s, arch=self.arch, threads=self.threads)
+        solver = self.solver
+        self._write_config(ps, used_arch)
+        if self.ck:
+            solver.restore(self.ck["solver"])
+            self._remove_later_snapshots()
+            self.last_good["state"], self.last_good["t"] = solver.state(), solver.t
+            for stale in ("final.npz", "last_good.npz"):
+                if os.path.exists(self.path(stale)):
+                    os.remove(self.path(stale))
+
+        sim = self.sim = Simulation(solver, s["t_end"])
+        sim.add_callback("log", self.write_log, IterationInterval(s["log_every"]))
+        sim.add_callback("timings", self.add_timings, IterationInterval(1))
+        sim.add_callback("snapshots", self.write_snapshot, TimeInterval(s["output_interval"]))
+        sim.add_callback("keep_good", self.keep_good, IterationInterval(50))
+        self.gauges = scene.gauges(s)
+        self.h = s["h_over_dx"] * s["dx"]
+        if self.gauges:
+            sim.add_callback("gauges", self.write_gauges, TimeInterval(s["gauge_interval"]))
+        sim.add_callback("probes", self.write_probes, TimeInterval(s["gauge_interval"]))
+        self.ptimes = sorted(scene.profile_times(s))
+        self.pxs = np.asarray(scene.profile_x(s), dtype=float)
+        if self.ptimes and len(self.pxs):
+            sim.add_callback("profiles", self.write_profiles, IterationInterval(1))
+        progress = Progress(s["t_end"], quiet=self.quiet)
+        sim.add_callback("progress", progress, IterationInterval(1))
+        for name, (fn, sched) in self.extra_callbacks.items():
+            sim.add_callback(name, fn, sched)
+        for fn in self.attach:
+            fn(sim, scene, s, ps, self.out_dir)
+        # checkpoints last, so that every writer of a step has written before it
+        sim.add_callback("checkpoint_wall", self.write_checkpoint, WallInterval(s["checkpoint_wall_s"]))
+        if s["checkpoint_interval"]:
+            sim.add_callback("checkpoint", self.write_checkpoint,
+                             TimeInterval(s["checkpoint_interval"], start=s["checkpoint_interval"]))
+        if self.ck:
+            sim.restore_state(self.ck["meta"]["sim"])
+            # the streams the checkpoint knew are cut back now, before anything is appended
+            for key, fname in (("log", "log.csv"), ("gauges", "gauges.csv"),
+                               ("probes", "probes.csv"), ("profiles", "profiles.csv")):
+                if key in self.offsets and os.path.exists(self.path(fname)):
+                    with open(self.path(fname)) as f:
+                        cols = f.readline().strip().split(",")
+                    self.stream(key, fname, cols)
+                elif key not in self.offsets and os.path.exists(self.path(fname)):
+                    os.remove(self.path(fname))   # written after the checkpoint
+
+        setup_s = time.perf_counter() - t_setup
+        error, interrupted = None, None
+        old_handlers = self._install_signal_handlers(sim)
+        try:
+            sim.run()
+            if sim.stop_requested:
+                interrupted = sim.stop_signal
+        except BlowUp as e:
+            error = str(e)
+        finally:
+            self._restore_signal_handlers(old_handlers)
+            if error is None:
+                try:
+                    self.write_checkpoint(sim)   # interrupted or finished: a run can go on
+                except Exception as e:            # pragma: no cover - reported, not hidden
+                    print(f"isph: warning: checkpoint not written: {e}", file=sys.stderr)
+            for st in self.streams.values():
+                st.close()
+        progress(sim, force=True)
+        if interrupted is not None:
+            with open(marker, "w") as f:
+                f.write(f"this run was interrupted at t = {solver.t:.6g} s; continue it with "
+                        f"`isph resume {self.out_dir}`\n")
+            raise Interrupted(interrupted, solver.t, self.out_dir)
+        return self._finish(sim, ps, error, setup_s, marker)
+
+    def _install_signal_handlers(self, sim):
+        """SIGINT/SIGTERM: finish the current step, write a checkpoint, stop. A second
+        signal stops at once (KeyboardInterrupt)."""
+        if threading.current_thread() is not threading.main_thread():
+            return None
+        sim.stop_signal = 0
+
+        def handler(signum, frame):
+            if sim.stop_requested:
+                raise KeyboardInterrupt
+            sim.stop_requested, sim.stop_signal = True, signum
+        old = {}
+        for sig in (signal.SIGINT, signal.SIGTERM):
+            old[sig] = signal.signal(sig, handler)
+        return old
+
+    @staticmethod
+    def _restore_signal_handlers(old):
+        for sig, h in (old or {}).items():
+            signal.signal(sig, h)
+
+    def _finish(self, sim, ps, error, setup_s, marker) -> dict:
+        scene, s, solver, out_dir = self.scene, self.s, self.solver, self.out_dir
+        final = self.last_good["state"] if error else solver.state()
+        final_t = self.last_good["t"] if error else solver.t
+        if final is not None:
+            write_npz(self.path("last_good.npz" if error else "final.npz"),
+                      **snapshot_arrays(final, final_t))
+        steps = solver.step_count
+        n_all, n_fluid = int(ps.n), ps.count(0)
+        run = RunData(out_dir, final_state=final)
+        cg = run.log.get("cg_iterations", np.array([]))
+        summary = {
+            "scene": scene.name, "status": "failed" if error else "finished", "error": error,
+            "t_end_reached": final_t, "particles": ps.counts(), "steps": steps,
+            "wall_time_s": sim.wall_time, "setup_time_s": setup_s,
+            "particle_steps_per_s": n_fluid * steps / sim.wall_time if sim.wall_time > 0 else None,
+            "all_particle_steps_per_s": n_all * steps / sim.wall_time if sim.wall_time > 0 else None,
+            "mean_cg_iterations": float(cg.mean()) if len(cg) else None,
+            "max_cg_iterations": int(cg.max()) if len(cg) else None,
+            "cg_non_converged_steps": sim.cg_failures_total,
+            "removed_particles": int(solver.removed_total),
+            "resumed": len(self.config.get("resumes", [])),
+            "phase_time_per_step_ms": {k: 1e3 * v / max(steps, 1)
+                                       for k, v in self.phase_totals.items()},
+        }
+        if not error:
+            try:
+                summary["metrics"] = scene.metrics(s, run)
+            except Exception as e:      # a metric that cannot be computed is reported, not hidden
+                summary["metrics_error"] = f"{type(e).__name__}: {e}"
+        write_json(self.path("summary.json"), summary)
+        if final is not None:
+            try:
+                from app.plots import plot_pressure
+                plot_pressure(final, self.path("final.png"),
+                              title=f"{scene.name}: t = {final_t:.3f} s"
+                              + (" (last good state)" if error else ""), outlines=ps.outlines)
+            except Exception as e:
+                summary["plot_error"] = str(e)
+        if self.make_report and not error:
+            scene.report(s, run, out_dir)
+        if not error:
+            os.remove(marker)
+        else:
+            with open(marker, "w") as f:
+                f.write(f"this run failed: {error}\n")
+            raise BlowUp(error)
+        return summary

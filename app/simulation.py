@@ -32,6 +32,21 @@ class TimeInterval:
         return False
 
 
+class WallInterval:
+    """Fires at the first step after each `seconds` of wall-clock time."""
+
+    def __init__(self, seconds: float):
+        self.seconds = float(seconds)
+        self.last = time.perf_counter()
+
+    def __call__(self, sim) -> bool:
+        now = time.perf_counter()
+        if now - self.last >= self.seconds:
+            self.last = now
+            return True
+        return False
+
+
 class BlowUp(RuntimeError):
     """The run stopped on a diagnostic (NaN, escaped particles, CG failures)."""
 
@@ -55,9 +70,25 @@ class Simulation:
         self.wall_time = 0.0
         self.stop_reason = None
         self.stop_requested = False
+        self.stop_signal = 0
 
     def add_callback(self, name, fn, schedule):
         self.callbacks[name] = (fn, schedule)
+
+    def checkpoint_state(self) -> dict:
+        """The loop's own state (schedules, counters, wall time) for a checkpoint."""
+        return {"wall_time": self.wall_time, "cg_failures_in_row": self.cg_failures_in_row,
+                "cg_failures_total": self.cg_failures_total,
+                "schedules": {name: sched.next for name, (fn, sched) in self.callbacks.items()
+                              if isinstance(sched, TimeInterval)}}
+
+    def restore_state(self, d: dict):
+        self.wall_time = float(d["wall_time"])
+        self.cg_failures_in_row = int(d["cg_failures_in_row"])
+        self.cg_failures_total = int(d["cg_failures_total"])
+        for name, nxt in d.get("schedules", {}).items():
+            if name in self.callbacks and isinstance(self.callbacks[name][1], TimeInterval):
+                self.callbacks[name][1].next = float(nxt)
 
     def _fire(self):
         for fn, schedule in list(self.callbacks.values()):

@@ -245,6 +245,31 @@ class ISPHSolver:
                     kind=self.kind.to_numpy(), alive=self.alive.to_numpy(),
                     free_surface=self.free_surface.to_numpy())
 
+    def checkpoint(self) -> dict:
+        """Everything the next step reads that is not rebuilt from the particle set: positions,
+        velocities, the pressure (the CG warm start), the alive flags, the clock and the
+        step-size memory.  restore(checkpoint()) continues the run as if never stopped."""
+        return dict(x=self.x.to_numpy(), v=self.v.to_numpy(), p=self.p.to_numpy(),
+                    alive=self.alive.to_numpy(), t=np.float64(self.t),
+                    step_count=np.int64(self.step_count), last_accel=np.float64(self.last_accel),
+                    last_vmax=np.float64(np.nan if self.last_vmax is None else self.last_vmax),
+                    removed_total=np.int64(self.removed_total), n=np.int64(self.N))
+
+    def restore(self, ck: dict):
+        """Load a checkpoint() of a solver built from the same particle set."""
+        if int(ck["n"]) != self.N:
+            raise ValueError(f"checkpoint holds {int(ck['n'])} particles, this solver {self.N}")
+        self.x.from_numpy(np.asarray(ck["x"]).astype(self.np_fp))
+        self.v.from_numpy(np.asarray(ck["v"]).astype(self.np_fp))
+        self.p.from_numpy(np.asarray(ck["p"]).astype(self.np_fp))
+        self.alive.from_numpy(np.asarray(ck["alive"]).astype(np.int32))
+        self.t = float(ck["t"])
+        self.step_count = int(ck["step_count"])
+        self.last_accel = float(ck["last_accel"])
+        lv = float(ck["last_vmax"])
+        self.last_vmax = None if math.isnan(lv) else lv
+        self.removed_total = int(ck["removed_total"])
+
     # ------------------------------------------------------------------ neighbour search
     @ti.func
     def cell_of(self, r):

@@ -140,6 +140,11 @@ ENGINE_SETTINGS = {
     "shifting": Spec("float", "particle shifting coefficient A (D = A h |u| dt); 0 disables",
                      min=0.0, max=10.0),
     "max_neighbours": Spec("int", "neighbour list capacity per particle", min=16, max=512),
+    "checkpoint_wall_s": Spec("float", "wall-clock seconds between checkpoints (also written "
+                              "at the end and on SIGINT/SIGTERM)", min=1.0, max=1e6),
+    "checkpoint_interval": Spec("float", "simulated seconds between checkpoints; null: by "
+                                "wall clock only", min=0.0, max=1e4, exclusive_min=True,
+                                nullable=True),
 }
 
 ENGINE_DEFAULTS = {
@@ -149,7 +154,7 @@ ENGINE_DEFAULTS = {
     "position_update": "trapezoid", "nu": 1.0e-6, "t_end": 1.0, "output_interval": 0.1,
     "gauge_interval": 0.01, "log_every": 1, "precision": "f64", "n_dummy": 2,
     "max_neighbours": 64, "wall_contact": 0.75, "cg_preconditioner": "jacobi",
-    "shifting": 0.0,
+    "shifting": 0.0, "checkpoint_wall_s": 300.0, "checkpoint_interval": None,
 }
 
 # the SolverParams fields the engine settings map to
