@@ -42,8 +42,9 @@ from scenes.base import SettingError, _yaml_float
 # one (a fraction into %).
 HEADLINE = {
     "ozmen2014": {
-        "columns": ["table1_mean_err_run", "table1_n_reached", "table2_mean_err_run",
-                    "table2_n_reached", "front_final"],
+        "columns": ["table1_mean_err_run", "table1_max_err_run", "table1_n_reached",
+                    "table2_mean_err_run", "table2_max_err_run", "table2_n_reached",
+                    "front_final"],
         "plot": [
             {"key": "table1_mean_err_run", "label": "Table 1 (profiles) mean error [%]",
              "scale": 1.0, "reference": ("paper 9.24 %", 9.24)},
@@ -82,6 +83,18 @@ KNOBS = ["dx", "dt", "courant", "cg_tol", "beta", "h_over_dx", "precision", "shi
 
 RUN_COLUMNS = ["fluid_particles", "steps", "t_end_reached", "wall_time_s", "process_time_s",
                "mean_cg_iterations", "cg_non_converged_steps", "particle_steps_per_s"]
+
+def _max_err(table):
+    def f(m):
+        errs = [r.get("err_run") for r in m.get(table) or [] if isinstance(r, dict)]
+        errs = [e for e in errs if isinstance(e, (int, float))]
+        return max(errs) if errs else None
+    return f
+
+
+# columns computed from a run's metrics (the paper's time-step sensitivity is stated as the
+# largest error, so the largest of each table is kept beside the mean)
+DERIVED = {"table1_max_err_run": _max_err("table1"), "table2_max_err_run": _max_err("table2")}
 
 TASK_FILE = "sweep_task.json"     # what the task left in the run folder (rc, command, times)
 INCOMPLETE = "INCOMPLETE"         # the runner's marker of a run that is not a result
@@ -384,7 +397,7 @@ def build_rows(scene_name: str, tasks: list, records: dict, vary_keys: list,
         row["particle_steps_per_s"] = sm.get("particle_steps_per_s")
         m = sm.get("metrics") or {}
         for k in mcols:
-            row[k] = _num(m.get(k))
+            row[k] = _num(DERIVED[k](m) if k in DERIVED and k not in m else m.get(k))
         row["reused"] = int(bool(r.get("reused")))
         rows.append(row)
     return columns, rows
@@ -432,8 +445,14 @@ def pareto_front(points) -> list:
     return sorted(front, key=lambda i: (points[i][0], points[i][1]))
 
 
-def _short_label(row, vary_keys):
-    return ",".join(f"{k}={row[k]}" for k in vary_keys) or row["run"]
+def _short_label(row, vary_keys, defaults=None):
+    """The run's varied settings; with `defaults` (a merged table) only those that differ
+    from the scene's defaults ('defaults' when none does)."""
+    if defaults is None:
+        return ",".join(f"{k}={row[k]}" for k in vary_keys) or row["run"]
+    diff = [f"{k}={row[k]}" for k in vary_keys
+            if k in defaults and row.get(k) != format_value(defaults[k])]
+    return ",".join(diff) or "defaults"
 
 
 def _error_value(row, axis):
@@ -443,7 +462,8 @@ def _error_value(row, axis):
     return float(v) * axis.get("scale", 1.0)
 
 
-def plot_pareto(path: str, scene_name: str, rows: list, axes_spec: list, vary_keys: list):
+def plot_pareto(path: str, scene_name: str, rows: list, axes_spec: list, vary_keys: list,
+                defaults=None):
     from app.plots import plt, save_figure
     n = len(axes_spec)
     fig, axs = plt.subplots(1, n, figsize=(6.5 * n, 5), squeeze=False)
@@ -464,7 +484,7 @@ def plot_pareto(path: str, scene_name: str, rows: list, axes_spec: list, vary_ke
             ax.plot(t, e, "o", color="C0", ms=5)
             near = sum(abs(t - pts[j][0]) < 0.04 * tr and abs(e - pts[j][1]) < 0.04 * er
                        for j in range(k))          # stack the labels of crowded points
-            ax.annotate(_short_label(rows[i], vary_keys), (t, e), textcoords="offset points",
+            ax.annotate(_short_label(rows[i], vary_keys, defaults), (t, e), textcoords="offset points",
                         xytext=(4, 3 - 9 * near), fontsize=7)
         front = pareto_front(pts)
         if front:
@@ -480,7 +500,7 @@ def plot_pareto(path: str, scene_name: str, rows: list, axes_spec: list, vary_ke
             if t is None:
                 continue
             ax.plot(t, 0.97, "x", color="C1", ms=8, transform=ax.get_xaxis_transform())
-            ax.annotate(_short_label(r, vary_keys) + " (failed)", (t, 0.97),
+            ax.annotate(_short_label(r, vary_keys, defaults) + " (failed)", (t, 0.97),
                         xycoords=ax.get_xaxis_transform(), textcoords="offset points",
                         xytext=(4, -10), fontsize=7, color="C1")
         if pts and max(p[0] for p in pts) > 10 * min(p[0] for p in pts) > 0:
@@ -498,7 +518,7 @@ def plot_pareto(path: str, scene_name: str, rows: list, axes_spec: list, vary_ke
 
 
 def plot_convergence(path: str, scene_name: str, rows: list, axes_spec: list,
-                     vary_keys: list):
+                     vary_keys: list, defaults=None):
     from app.plots import plt, save_figure
     others = [k for k in vary_keys if k != "dx"]
     n = len(axes_spec)
@@ -511,9 +531,11 @@ def plot_convergence(path: str, scene_name: str, rows: list, axes_spec: list,
                 continue
             key = tuple((k, r[k]) for k in others)
             groups.setdefault(key, []).append((float(r["dx"]), e))
+        groups = {k: sorted(v) for k, v in groups.items()}
         for gi, (key, pts) in enumerate(sorted(groups.items())):
             pts.sort()
-            lab = ",".join(f"{k}={v}" for k, v in key) or "runs"
+            lab = _short_label(dict(key), others, defaults) if defaults is not None \
+                else (",".join(f"{k}={v}" for k, v in key) or "runs")
             ax.plot([p[0] for p in pts], [p[1] for p in pts], "o-", color=f"C{gi % 10}",
                     label=lab)
         ref = spec.get("reference")
@@ -583,23 +605,97 @@ def run_sweep(scene, vary: dict, sets: dict, out: str, jobs: int = 1, scheduler=
             ex.close()
     columns, rows = build_rows(scene.name, tasks, records, list(vary),
                                extra_columns=[error_key] if error_key else ())
-    csv_path = os.path.join(out, "sweep.csv")
-    write_csv(csv_path, columns, rows)
-    axes = list(headline(scene.name)["plot"])
-    if error_key:
-        axes = [a for a in axes if a["key"] == error_key] or \
-            [{"key": error_key, "label": error_key, "scale": 1.0}]
-    plots = []
-    if axes:
-        plot_pareto(os.path.join(out, "pareto.png"), scene.name, rows, axes, list(vary))
-        plot_convergence(os.path.join(out, "convergence.png"), scene.name, rows, axes,
-                         list(vary))
-        plots = ["pareto.png", "convergence.png"]
+    csv_path, plots = write_outputs(out, scene.name, columns, rows, list(vary), error_key)
     n_fail = sum(r["status"] != "finished" for r in rows)
     log(f"wrote {csv_path}" + (f", {', '.join(plots)}" if plots else " (no error axis: no plots)")
         + f": {len(rows) - n_fail} finished, {n_fail} failed")
     return {"tasks": tasks, "ran": ran, "reused": len(tasks) - ran, "columns": columns,
             "rows": rows, "csv": csv_path, "plots": plots}
+
+
+def write_outputs(out, scene_name, columns, rows, vary_keys, error_key=None, defaults=None):
+    """sweep.csv and, where the scene has an error axis, pareto.png and convergence.png."""
+    csv_path = os.path.join(out, "sweep.csv")
+    write_csv(csv_path, columns, rows)
+    axes = list(headline(scene_name)["plot"])
+    if error_key:
+        axes = [a for a in axes if a["key"] == error_key] or \
+            [{"key": error_key, "label": error_key, "scale": 1.0}]
+    plots = []
+    if axes:
+        plot_pareto(os.path.join(out, "pareto.png"), scene_name, rows, axes, vary_keys,
+                    defaults)
+        plot_convergence(os.path.join(out, "convergence.png"), scene_name, rows, axes,
+                         vary_keys, defaults)
+        plots = ["pareto.png", "convergence.png"]
+    return csv_path, plots
+
+
+def _read_cell(v: str):
+    if v == "":
+        return None
+    try:
+        return int(v)
+    except ValueError:
+        pass
+    try:
+        return float(v)
+    except ValueError:
+        return v
+
+
+def merge_sweeps(scene, dirs: list, out: str, error_key=None, log=print) -> dict:
+    """One table and one pair of plots from several sweep folders (runs nothing): the rows of
+    each DIR/sweep.csv, the run named DIR/RUN, a run of the same settings listed once.  The
+    labels name the settings that differ from the scene's defaults."""
+    out = os.path.abspath(out)
+    columns, rows, vary_keys, seen = [], [], [], set()
+    setting_cols = set(KNOBS)
+    for d in dirs:
+        d = os.path.abspath(d)
+        if d == out:
+            raise SettingError(f"--merge: the output folder {out} is one of the sweeps")
+        path = os.path.join(d, "sweep.csv")
+        if not os.path.exists(path):
+            raise SettingError(f"--merge: {d} holds no sweep.csv")
+        try:
+            with open(os.path.join(d, "sweep.yaml")) as f:
+                keys = list((yaml.safe_load(f) or {}).get("vary") or {})
+        except OSError:
+            keys = []
+        for k in keys:
+            if k not in vary_keys:
+                vary_keys.append(k)
+            setting_cols.add(k)
+        with open(path, newline="") as f:
+            rd = csv.DictReader(f)
+            for c in rd.fieldnames or []:
+                if c not in columns:
+                    columns.append(c)
+            for r in rd:
+                ident = tuple(sorted((k, v) for k, v in r.items() if k in setting_cols))
+                if ident in seen:
+                    continue
+                seen.add(ident)
+                row = {k: (v if k in setting_cols or k in ("run", "status", "error")
+                           else _read_cell(v)) for k, v in r.items()}
+                row["run"] = f"{os.path.basename(d)}/{r['run']}"
+                rows.append(row)
+    if "dx" not in vary_keys:
+        vary_keys.insert(0, "dx")
+    # the settings columns together, after run/status/error
+    lead = ["run", "status", "error"] + vary_keys + [k for k in KNOBS if k not in vary_keys]
+    columns = [c for c in lead if c in columns or c in vary_keys] + \
+        [c for c in columns if c not in lead]
+    for r in rows:
+        for k in vary_keys:
+            r.setdefault(k, None)
+    os.makedirs(out, exist_ok=True)
+    csv_path, plots = write_outputs(out, scene.name, columns, rows, vary_keys, error_key,
+                                    defaults=scene.resolve())
+    log(f"wrote {csv_path}" + (f", {', '.join(plots)}" if plots else "")
+        + f": {len(rows)} runs from {len(dirs)} sweeps")
+    return {"columns": columns, "rows": rows, "csv": csv_path, "plots": plots}
 
 
 def _brief(scene_name, summary):
@@ -621,6 +717,14 @@ def cmd_sweep(a):
         scene.source_path = os.path.abspath(a.scene)
     if a.jobs < 1:
         raise SettingError(f"--jobs must be at least 1, got {a.jobs}")
+    if a.merge:
+        if a.vary or a.set or a.config or a.scheduler:
+            raise SettingError("--merge combines finished sweeps: it takes no --vary, --set, "
+                               "--config or --scheduler")
+        if not a.out:
+            raise SettingError("--merge needs --out (the folder of the combined table)")
+        merge_sweeps(scene, a.merge, a.out, error_key=a.error)
+        return 0
     vary = parse_vary(a.vary)
     res = run_sweep(scene, vary, parse_sets(a.set), a.out or os.path.join("sweeps", scene.name),
                     jobs=a.jobs, scheduler=a.scheduler, config=load_config(a.config),
@@ -651,6 +755,9 @@ def add_sweep_parser(sub):
                    help="do not rerun a run that failed (blew up) before")
     w.add_argument("--error", metavar="METRIC",
                    help="plot this metric instead of the scene's headline errors")
+    w.add_argument("--merge", nargs="+", metavar="SWEEP_DIR",
+                   help="run nothing: combine these sweeps' tables into --out (sweep.csv and "
+                   "the plots, labelled by the settings that differ from the defaults)")
     w.add_argument("--allow-failed", action="store_true",
                    help="exit 0 even when some runs failed")
     w.set_defaults(fn=cmd_sweep)

@@ -136,3 +136,25 @@ def test_sweep_on_a_dask_cluster(tmp_path):
     assert int(rows[1]["steps"]) == 17          # ceil(0.05 / 0.003) fixed steps
     assert all(float(r["front_mean_rel_error"]) > 0 for r in rows)
     assert os.path.exists(out / "runs" / "dt=0.003" / "sweep_task.json")
+
+
+def test_merge_combines_sweeps_without_running(tmp_path):
+    scene = get_scene("dambreak")
+
+    def fake_task(task):            # a made-up finished run: cost and error from dx, cg_tol
+        s = scene.resolve(task["overrides"])
+        return {"name": task["name"], "rc": 0, "process_time_s": 1.0, "summary": {
+            "status": "finished", "particles": {"fluid": int(1 / s["dx"])}, "steps": 10,
+            "wall_time_s": 1e-3 / s["dx"], "metrics": {"front_mean_rel_error": s["dx"]}}}
+    quiet = {"log": lambda *a: None, "task_fn": fake_task}
+    run_sweep(scene, parse_vary(["dx=0.01,0.005"]), {}, str(tmp_path / "a"), **quiet)
+    run_sweep(scene, parse_vary(["cg_tol=1e-6", "dx=0.01"]), {}, str(tmp_path / "b"), **quiet)
+    assert main(["sweep", "dambreak", "--merge", str(tmp_path / "a"), str(tmp_path / "b"),
+                 "--out", str(tmp_path / "m")]) == 0
+    rows = read_rows(tmp_path / "m" / "sweep.csv")
+    assert [r["run"] for r in rows] == ["a/dx=0.01", "a/dx=0.005", "b/cg_tol=1e-06,dx=0.01"]
+    assert [r["cg_tol"] for r in rows] == ["0.0001", "0.0001", "1e-06"]
+    assert list(rows[0])[:5] == ["run", "status", "error", "dx", "cg_tol"]
+    assert (tmp_path / "m" / "pareto.png").exists()
+    assert main(["sweep", "dambreak", "--merge", str(tmp_path / "a"),
+                 "--out", str(tmp_path / "a")]) == 2
