@@ -270,9 +270,25 @@ def read_summary(run_dir: str):
         return None
 
 
-def reusable(run_dir: str, settings: dict, keep_failed: bool = False):
+def same_settings(stored: dict, wanted: dict, defaults: dict | None = None) -> bool:
+    """Whether a stored run's settings are `wanted`.  A setting the stored run lacks (one
+    added to the code after it ran) matches when wanted at its default; one the code no
+    longer has is ignored."""
+    a, b = _normal(stored), _normal(wanted)
+    d = _normal(defaults or {})
+    for k, v in b.items():
+        if k in a:
+            if a[k] != v:
+                return False
+        elif k not in d or d[k] != v:
+            return False
+    return True
+
+
+def reusable(run_dir: str, settings: dict, keep_failed: bool = False, defaults=None):
     """The stored record of a run folder that holds this run finished (or, with keep_failed,
-    a recorded blow-up) with the same settings; None if the run must be (re)done."""
+    a recorded blow-up) with the same settings (same_settings); None if the run must be
+    (re)done."""
     summary = read_summary(run_dir)
     if summary is None:
         return None
@@ -286,7 +302,7 @@ def reusable(run_dir: str, settings: dict, keep_failed: bool = False):
             cfg = yaml.safe_load(f) or {}
     except (OSError, yaml.YAMLError):
         return None
-    if _normal(cfg.get("settings") or {}) != _normal(settings):
+    if not same_settings(cfg.get("settings") or {}, settings, defaults):
         return None
     rec = {"summary": summary, "reused": True}
     tf = os.path.join(run_dir, TASK_FILE)
@@ -574,7 +590,8 @@ def run_sweep(scene, vary: dict, sets: dict, out: str, jobs: int = 1, scheduler=
     records, todo = {}, []
     for t in tasks:
         t["out"] = os.path.join(runs_dir, t["name"])
-        rec = reusable(t["out"], t["settings"], keep_failed=keep_failed)
+        rec = reusable(t["out"], t["settings"], keep_failed=keep_failed,
+                       defaults=scene.defaults())
         if rec is not None:
             records[t["name"]] = rec
         else:

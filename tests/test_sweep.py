@@ -8,9 +8,8 @@ import pytest
 
 from app.cli import main
 from app.sweep import (expand_grid, pareto_front, parse_vary, plan, run_name, run_sweep,
-                       yaml_value)
+                       same_settings, yaml_value)
 from scenes import get_scene
-from scenes.base import SettingError
 
 TINY = {"dx": 0.01, "t_end": 0.05}          # 66 fluid particles, 30 steps
 
@@ -69,6 +68,16 @@ def test_pareto_front_on_hand_made_points():
     assert pareto_front(pts) == [0, 1, 4, 6]
     assert pareto_front([(1.0, 1.0), (1.0, 1.0)]) == [0, 1]     # ties dominate nothing
     assert pareto_front([]) == []
+
+
+def test_same_settings_tolerates_settings_added_since():
+    d = get_scene("dambreak").defaults()
+    want = get_scene("dambreak").resolve({"dx": 0.01})
+    old = {k: v for k, v in want.items() if k != "shifting"}    # a run made before 'shifting'
+    assert same_settings(old, want, d)
+    assert not same_settings(old, {**want, "shifting": 2.0}, d)
+    assert not same_settings(want, {**want, "dx": 0.02}, d)
+    assert same_settings({**want, "gone": 1}, want, d)
 
 
 def test_sweep_table_and_resume(tmp_path):
