@@ -303,6 +303,8 @@ class SceneRun:
         if self.config is None:
             self.config = {"scene": self.scene.name, "scene_source": self.scene_source,
                            "settings": self.s, **run_info, "particles": ps.counts()}
+            if self.settling:
+                self.config["settling"] = self.settling
         else:       # a resumed run: the original settings stay, each resume is recorded
             self.config["settings"] = self.s
             self.config.setdefault("resumes", []).append(
@@ -324,6 +326,16 @@ class SceneRun:
         t_setup = time.perf_counter()
         self.solver, ps, used_arch = make_solver(scene, s, arch=self.arch, threads=self.threads)
         solver = self.solver
+        self.settling = None
+        if not self.ck and ps.settle is not None and s.get("settle_time", 0.0) > 0.0:
+            # the scene asked for water at rest: relax it before t = 0 (ISPHSolver.settle)
+            t0 = time.perf_counter()
+            self.settling = solver.settle(s["settle_time"])
+            self.settling["wall_s"] = time.perf_counter() - t0
+            if not self.quiet:
+                print(f"settled {int(ps.settle.sum())} particles for {s['settle_time']:g} s "
+                      f"({self.settling['steps']} steps, {self.settling['wall_s']:.1f} s wall)",
+                      file=sys.stderr)
         self._write_config(ps, used_arch)
         if self.ck:
             solver.restore(self.ck["solver"])
@@ -370,6 +382,7 @@ class SceneRun:
                 elif key not in self.offsets and os.path.exists(self.path(fname)):
                     os.remove(self.path(fname))   # written after the checkpoint
 
+        self.stream("log", "log.csv", LOG_COLUMNS)     # there from the start, even if step 1 fails
         setup_s = time.perf_counter() - t_setup
         error, interrupted = None, None
         old_handlers = self._install_signal_handlers(sim)
@@ -437,6 +450,7 @@ class SceneRun:
             "mean_cg_iterations": float(cg.mean()) if len(cg) else None,
             "max_cg_iterations": int(cg.max()) if len(cg) else None,
             "cg_non_converged_steps": sim.cg_failures_total,
+            "dt_cut_steps": sim.dt_cut_steps,
             "removed_particles": int(solver.removed_total),
             "resumed": len(self.config.get("resumes", [])),
             "phase_time_per_step_ms": {k: 1e3 * v / max(steps, 1)

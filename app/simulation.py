@@ -3,6 +3,7 @@ schedules (Oceananigans style).  The solver knows nothing about output."""
 from __future__ import annotations
 
 import math
+import sys
 import time
 
 
@@ -71,6 +72,7 @@ class Simulation:
         self.stop_reason = None
         self.stop_requested = False
         self.stop_signal = 0
+        self.dt_cut_steps = 0
 
     def add_callback(self, name, fn, schedule):
         self.callbacks[name] = (fn, schedule)
@@ -78,6 +80,7 @@ class Simulation:
     def checkpoint_state(self) -> dict:
         """The loop's own state (schedules, counters, wall time) for a checkpoint."""
         return {"wall_time": self.wall_time, "cg_failures_in_row": self.cg_failures_in_row,
+                "dt_cut_steps": self.dt_cut_steps,
                 "cg_failures_total": self.cg_failures_total,
                 "schedules": {name: sched.next for name, (fn, sched) in self.callbacks.items()
                               if isinstance(sched, TimeInterval)}}
@@ -86,6 +89,7 @@ class Simulation:
         self.wall_time = float(d["wall_time"])
         self.cg_failures_in_row = int(d["cg_failures_in_row"])
         self.cg_failures_total = int(d["cg_failures_total"])
+        self.dt_cut_steps = int(d.get("dt_cut_steps", 0))
         for name, nxt in d.get("schedules", {}).items():
             if name in self.callbacks and isinstance(self.callbacks[name][1], TimeInterval):
                 self.callbacks[name][1].next = float(nxt)
@@ -109,6 +113,13 @@ class Simulation:
                              f"{info.cg_iterations} iterations) at t = {info.t:.6g} s")
         else:
             self.cg_failures_in_row = 0
+        if getattr(info, "dt_cut", False):
+            if self.dt_cut_steps == 0:
+                print(f"isph: warning: at t = {info.t:.6g} s the fixed dt is above the stability "
+                      f"limit; this step and any like it are cut to the limit ({info.dt:.3g} s "
+                      f"now; the log's dt column has each step, summary.json the count)",
+                      file=sys.stderr)
+            self.dt_cut_steps += 1
 
     def run(self):
         from kernels.solver import SolverError

@@ -27,6 +27,8 @@ class ParticleSet:
                 computation for good (open channel end)
     pressure  : optional (N,) initial pressure [Pa] (a warm start for the first solve)
     outlines  : polylines of the solid boundaries, for drawing only
+    settle    : optional (N,) bool, the fluid particles to settle to rest before t = 0
+                (ISPHSolver.settle); the other fluid particles are held out meanwhile
     """
 
     x: np.ndarray
@@ -38,6 +40,7 @@ class ParticleSet:
     outlet_x: float | None = None
     pressure: np.ndarray | None = None
     outlines: list = field(default_factory=list)
+    settle: np.ndarray | None = None
 
     def __post_init__(self):
         self.x = np.ascontiguousarray(self.x, dtype=np.float64).reshape(-1, 2)
@@ -47,6 +50,8 @@ class ParticleSet:
         self.wall_of = np.asarray(self.wall_of, dtype=np.int32).reshape(n)
         if self.pressure is not None:
             self.pressure = np.asarray(self.pressure, dtype=np.float64).reshape(n)
+        if self.settle is not None:
+            self.settle = np.asarray(self.settle, dtype=bool).reshape(n)
         if not np.all(np.isfinite(self.x)):
             raise ValueError("particle positions contain NaN or inf")
         if self.dx <= 0:

@@ -63,6 +63,7 @@ class SolverParams:
     force_coef: float = 0.25      # dt <= force_coef sqrt(h / max|a|), a = g + viscous
     dt_max: float = 0.005         # largest step, s
     dt: "float | None" = None     # fixed step in s; None for the adaptive step
+    fixed_dt_check: str = "cut"   # a fixed dt above dt_limit(): "cut" to it, or "stop"
     fs_position_divergence: "float | None" = None  # also free surface where div r < this
     density_relaxation: float = 1.0   # alpha of the PPE source; 1 = paper's eq. 17
     # "symmetric" (paper, eq. 7), "corrected" (B^-1 sum V (p_j - p_i) grad W everywhere) or
@@ -93,6 +94,7 @@ class StepInfo:
     n_free_surface: int
     list_rebuilds: int
     timings: dict = field(default_factory=dict)
+    dt_cut: bool = False          # a fixed dt was above dt_limit() and was cut to it
 
 
 @ti.data_oriented
@@ -867,6 +869,51 @@ class ISPHSolver:
                 self.kinetic[None] += ti.cast(0.5 * m * sp * sp, ti.f64)
                 self.n_fluid_alive[None] += 1
 
+    @ti.kernel
+    def _damp_fluid_velocity(self, factor: ti.f64):
+        for i in range(self.N):
+            if self.kind[i] == FLUID:
+                self.v[i] *= factor
+
+    def settle(self, duration: float, damping_time: float = 0.1) -> dict:
+        """Relax the fluid particles marked in `particles.settle` to rest before t = 0.
+
+        A body of water laid on a lattice is not at rest under the discrete scheme: where it
+        is one or two particles deep (a thin pool, its edge on a slope) every particle is free
+        surface (p = 0) and slides or sinks.  This runs the scheme on the marked particles
+        alone (the other fluid particles are held out: not alive), with the velocities damped
+        as v <- v exp(-dt / damping_time) every step, for `duration` seconds, then sets every
+        velocity to zero and the clock back to 0.  The particles keep their settled
+        positions; the held-out ones come back unchanged (with their initial pressure)."""
+        if self.particles.settle is None:
+            raise ValueError("the particle set marks no particles to settle")
+        kind = self.particles.kind
+        hold = (kind == FLUID) & ~self.particles.settle
+        alive0, p0 = self.alive.to_numpy(), self.p.to_numpy()
+        alive = alive0.copy()
+        alive[hold] = 0
+        self.alive.from_numpy(alive)
+        steps, last_speed = 0, 0.0
+        try:
+            while self.t < duration - 1e-12:
+                info = self.step()
+                last_speed = info.max_speed
+                if not math.isfinite(last_speed):
+                    raise SolverError(f"settling: NaN at step {steps + 1}")
+                self._damp_fluid_velocity(math.exp(-info.dt / damping_time))
+                steps += 1
+        finally:
+            alive_now = self.alive.to_numpy()
+            alive_now[hold] = alive0[hold]
+            self.alive.from_numpy(alive_now)
+            p = self.p.to_numpy()
+            p[hold] = p0[hold]
+            self.p.from_numpy(p)
+            self._damp_fluid_velocity(0.0)
+            self.t, self.step_count = 0.0, 0
+            self.last_vmax, self.last_accel = None, self.params.g
+        return {"duration_s": duration, "steps": steps, "last_max_speed": last_speed}
+
     # ------------------------------------------------------------------ time step
     def stable_dt(self) -> float:
         """Eq. 20 with a force criterion and a largest step:
@@ -885,11 +932,43 @@ class ISPHSolver:
             cands.append(prm.force_coef * math.sqrt(self.h_val / self.last_accel))
         return min(cands)
 
-    def step(self, dt: float | None = None) -> StepInfo:
-        """Advance one step of length dt (default: the fixed dt, else the adaptive one)."""
+    COURANT_LIMIT = 0.5     # the largest Courant number any step may take (the setting's cap)
+
+    def dt_limit(self) -> float:
+        """The largest step the scheme stands, whatever the settings: eq. 20 with the largest
+        coefficients allowed (Courant 0.5, viscous 0.5) and the force criterion."""
         prm = self.params
+        if self.last_vmax is None:
+            self._fluid_stats()
+            self.last_vmax = float(self.max_speed[None])
+        cands = [math.inf]
+        if self.last_vmax > 0:
+            cands.append(self.COURANT_LIMIT * self.dx / self.last_vmax)
+        if prm.nu > 0:
+            cands.append(0.5 * self.dx ** 2 / prm.nu)
+        if self.last_accel > 0:
+            cands.append(prm.force_coef * math.sqrt(self.h_val / self.last_accel))
+        return min(cands)
+
+    def step(self, dt: float | None = None) -> StepInfo:
+        """Advance one step of length dt (default: the fixed dt, else the adaptive one).
+        A fixed dt above dt_limit() is cut to it (fixed_dt_check "cut", flagged in
+        StepInfo.dt_cut) or stops the run with a SolverError ("stop")."""
+        prm = self.params
+        dt_cut = False
         if dt is None:
-            dt = prm.dt if prm.dt is not None else self.stable_dt()
+            if prm.dt is not None:
+                dt, lim = prm.dt, self.dt_limit()
+                if dt > lim:
+                    if prm.fixed_dt_check == "stop":
+                        raise SolverError(
+                            f"the fixed dt = {dt:g} s exceeds the stability limit {lim:.3g} s "
+                            f"(eq. 20 at Courant {self.COURANT_LIMIT} with V_max = "
+                            f"{self.last_vmax:.3g} m/s, and the force criterion); set a smaller "
+                            f"'dt', dt=null for the adaptive step, or fixed_dt_check=cut")
+                    dt, dt_cut = lim, True
+            else:
+                dt = self.stable_dt()
         tm = {}
         t0 = time.perf_counter()
         self.build_neighbours(self.x)
@@ -941,4 +1020,4 @@ class ISPHSolver:
                         n_fluid=int(self.n_fluid_alive[None]) - removed_now, max_speed=vmax,
                         kinetic_energy=float(self.kinetic[None]),
                         n_free_surface=int(self.n_fs[None]), list_rebuilds=rebuilds,
-                        timings=tm)
+                        timings=tm, dt_cut=dt_cut)

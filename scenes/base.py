@@ -140,6 +140,9 @@ ENGINE_SETTINGS = {
     "shifting": Spec("float", "particle shifting coefficient A (D = A h |u| dt); 0 disables",
                      min=0.0, max=10.0),
     "max_neighbours": Spec("int", "neighbour list capacity per particle", min=16, max=512),
+    "fixed_dt_check": Spec("str", "a fixed dt above the stability limit (eq. 20 at Courant "
+                           "0.5, force criterion): cut it to the limit, or stop the run",
+                           choices=["cut", "stop"]),
     "checkpoint_wall_s": Spec("float", "wall-clock seconds between checkpoints (also written "
                               "at the end and on SIGINT/SIGTERM)", min=1.0, max=1e6),
     "checkpoint_interval": Spec("float", "simulated seconds between checkpoints; null: by "
@@ -154,14 +157,14 @@ ENGINE_DEFAULTS = {
     "position_update": "trapezoid", "nu": 1.0e-6, "t_end": 1.0, "output_interval": 0.1,
     "gauge_interval": 0.01, "log_every": 1, "precision": "f64", "n_dummy": 2,
     "max_neighbours": 64, "wall_contact": 0.75, "cg_preconditioner": "jacobi",
-    "shifting": 0.0, "checkpoint_wall_s": 300.0, "checkpoint_interval": None,
+    "shifting": 0.0, "checkpoint_wall_s": 300.0, "fixed_dt_check": "cut", "checkpoint_interval": None,
 }
 
 # the SolverParams fields the engine settings map to
 SOLVER_KEYS = ["h_over_dx", "dt", "courant", "viscous_coef", "dt_max", "cg_tol", "cg_max_iter",
                "beta", "fs_position_divergence", "density_relaxation", "pressure_gradient",
                "position_update", "nu", "precision", "max_neighbours", "wall_contact",
-               "cg_preconditioner", "shifting"]
+               "cg_preconditioner", "shifting", "fixed_dt_check"]
 
 
 class Scene:

@@ -132,6 +132,9 @@ class Sill(Scene):
                             exclusive_min=True),
         "gauges": Spec("floats", "x of the water-level gauges [m], named G<round(x - gate_x)>",
                        min=0.0),
+        "settle_time": Spec("float", "seconds the pool is relaxed to rest (damped, the "
+                            "reservoir held out) before the gate opens at t = 0; 0: none",
+                            min=0.0, max=100.0),
         "arrival_threshold": Spec("float", "the front arrives at a gauge when its depth exceeds "
                                   "the initial depth by this [m]", min=0.0, max=1.0,
                                   exclusive_min=True),
@@ -279,6 +282,9 @@ class Sill(Scene):
         ps = assemble(fluid, [walls], dx, domain=(-m, L + m, -m, 2.0 * Hw + m),
                       outlines=[line])
         ps.pressure = self.hydrostatic_pressure(s, ps, len(res), len(pool))
+        if len(pool) and s["settle_time"] > 0:
+            ps.settle = np.zeros(ps.n, dtype=bool)
+            ps.settle[len(res):len(res) + len(pool)] = True    # fluid comes first
         return ps
 
     def hydrostatic_pressure(self, s, ps, n_res, n_pool):

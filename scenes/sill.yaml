@@ -11,6 +11,7 @@ pool_level: 0.15          # m, still-water level of the downstream pool (0: dry 
 wall_height: 1.0          # m, height of both end walls
 gauges: [19.5, 25.5, 28.5, 35.5]   # G4, G10, G13, G20 (named G<round(x - gate_x)>)
 arrival_threshold: 0.02   # m above the initial depth: the front has arrived at a gauge
+settle_time: 1.0          # s: the pool relaxed to rest (damped, reservoir held out) before t = 0
 dx: 0.025                 # 30 x 620 = 18,600 reservoir particles
 t_end: 40.0
 output_interval: 0.5
