@@ -13,7 +13,7 @@ import time
 
 import numpy as np
 
-from app.render import COLOR_FIELDS, Renderer, hud_lines, parse_size, time_scale_depth
+from app.render import COLOR_FIELDS, Renderer, hud_lines, parse_size, text_bar, time_scale_depth
 
 # (keys as ti.GUI names them, what they do); shown on screen and in `isph gui --help`
 KEYS = [
@@ -194,7 +194,8 @@ class GuiApp:
         return "PAUSED" if self.paused else "running"
 
     def hud(self) -> list:
-        extra = f"{self.steps_per_frame} steps/frame   colour: {self.field}   {self.status()}"
+        extra = (f"{text_bar(self.solver.t / self.s['t_end'], 20)}   {self.steps_per_frame} "
+                 f"steps/frame   colour: {self.field}   {self.status()}")
         if self.cg_misses:
             extra += f"   CG missed tol {self.cg_misses}x"
         lines = hud_lines(self.scene.name, self.solver.t, self.depth, self.solver.params.g,
@@ -280,8 +281,8 @@ def add_gui_parser(sub):
     g.add_argument("scene", help="scene name (isph scenes) or a path to a scene .py file")
     g.add_argument("--set", action="append", metavar="KEY=VALUE", help="override a setting (YAML value)")
     g.add_argument("--config", metavar="FILE.yaml", help="settings file")
-    g.add_argument("--size", metavar="WxH", help="window size in pixels (default: 960 wide, "
-                   "the height fitted to the domain)")
+    g.add_argument("--size", metavar="WxH", help="window size in pixels (default: 960 wide, up to "
+                   "1600 for a long flume, the height fitted to the domain)")
     g.add_argument("--color-field", default="pressure", choices=list(COLOR_FIELDS),
                    help="colour field at start (default pressure; c cycles)")
     g.add_argument("--steps-per-frame", type=int, default=4, metavar="N",

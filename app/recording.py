@@ -264,7 +264,8 @@ def add_record_options(parser):
     g.add_argument("--video-fps", type=float, default=None,
                    help="playback frame rate of the MP4 (default --fps: real time)")
     g.add_argument("--size", metavar="WxH", default=None,
-                   help="frame size in pixels (default 960 wide, the height fitted to the domain)")
+                   help="frame size in pixels (default 960 wide, up to 1600 for a long flume, "
+                        "the height fitted to the domain)")
     g.add_argument("--color-field", default="pressure", choices=list(COLOR_FIELDS),
                    help="colour of the fluid particles (default pressure)")
     g.add_argument("--vtk", action="store_true",

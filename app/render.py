@@ -57,13 +57,16 @@ def scene_bounds(ps, pad_dx: float = 1.0) -> tuple:
     return float(lo[0]), float(hi[0]), float(lo[1]), float(hi[1])
 
 
-def fit_size(bounds, width: int = 960, hud_lines: int = 3, min_height: int = 320,
+def fit_size(bounds, width: int | None = None, hud_lines: int = 3, min_height: int = 240,
              max_height: int = 900) -> tuple:
-    """A window size of the given width whose plot area has the domain's aspect ratio
-    (height clamped to min_height..max_height)."""
+    """A window size whose plot area has the domain's aspect ratio: `width` pixels wide
+    (default 960, up to 1600 for a long flume), the height clamped to min..max_height."""
     xmin, xmax, ymin, ymax = bounds
+    aspect = (xmax - xmin) / max(ymax - ymin, 1e-12)
+    if width is None:
+        width = int(960 * min(max(aspect / 3.0, 1.0), 1600 / 960))
     plot_w = width - BAR_BAND_PX - 2 * MARGIN_PX
-    plot_h = plot_w * (ymax - ymin) / max(xmax - xmin, 1e-12)
+    plot_h = plot_w / aspect
     h = int(round(plot_h + hud_lines * HUD_LINE_PX + 3 * MARGIN_PX + GAUGE_LABEL_PX))
     return int(width), int(min(max(h, min_height), max_height))
 
@@ -130,7 +133,7 @@ class Renderer:
                           MARGIN_PX + 0.5 * (area_h - used_h))
 
     @classmethod
-    def for_scene(cls, scene, s: dict, ps, res=None, width: int = 960, hud_lines: int = 3):
+    def for_scene(cls, scene, s: dict, ps, res=None, width: int | None = None, hud_lines: int = 3):
         """A renderer of a scene's particle set; res None fits the domain's aspect."""
         bounds = scene_bounds(ps)
         res = res or fit_size(bounds, width=width, hud_lines=hud_lines)
@@ -268,7 +271,7 @@ def hud_lines(scene_name: str, t: float, depth: float | None, g: float, step: in
     particle-steps per second."""
     first = f"{scene_name}   t = {t:.4f} s"
     if depth:
-        first += f"   T = t sqrt(g/h0) = {t * math.sqrt(g / depth):.3f}"
+        first += f"   T = t sqrt(g/h0) = {t * math.sqrt(g / depth):.3f} (h0 = {depth:.4g} m)"
     first += f"   step {step}"
     second = []
     if info is not None:
