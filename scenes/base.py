@@ -175,6 +175,7 @@ class Scene:
     description = ""
     settings: dict = {}
     defaults_file = None     # YAML beside the module (set by subclasses)
+    default_settings: dict = {}   # or defaults in code (a scene written in one script)
 
     # ---------------------------------------------------------------- settings
     def spec(self) -> dict:
@@ -187,6 +188,7 @@ class Scene:
         if self.defaults_file:
             with open(self.defaults_file) as f:
                 d.update(yaml.safe_load(f) or {})
+        d.update(self.default_settings)
         return d
 
     def resolve(self, *overrides: dict) -> dict:
