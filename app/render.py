@@ -196,10 +196,12 @@ class Renderer:
         """Draw one frame (everything but gui.show): particles, outlines, gauges, colour
         bar, and the text lines `hud` in the top band; `message` in red under them."""
         gui.clear(BACKGROUND)
-        alive = np.asarray(state["alive"]) == 1
         kind = np.asarray(state["kind"])
         col, legend = self.colors(state, field)
         pos = self.to_unit(state["x"])
+        # a blowing-up state may hold NaN or far-away positions: draw only what is on screen
+        alive = (np.asarray(state["alive"]) == 1) & np.all(np.isfinite(pos), axis=1) & \
+            np.all(np.abs(pos - 0.5) < 2.0, axis=1)
         r = self.particle_radius_px()
         for k in (DUMMY, WALL, FLUID):          # fluid on top
             sel = alive & (kind == k)

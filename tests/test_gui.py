@@ -149,9 +149,13 @@ def test_isph_gui_end_to_end_with_xdotool(xdisplay, tmp_path):
                             cwd=tmp_path, env=env, stdout=subprocess.PIPE,
                             stderr=subprocess.STDOUT, text=True)
     try:
-        win = xdotool("search", "--sync", "--name", WINDOW_TITLE, display=xdisplay, timeout=120)
-        assert win.returncode == 0, win.stderr
-        wid = win.stdout.split()[0]
+        wid, deadline = None, time.time() + 120
+        while wid is None and time.time() < deadline:
+            assert proc.poll() is None, proc.communicate()[0]     # it died before its window
+            win = xdotool("search", "--name", WINDOW_TITLE, display=xdisplay)
+            wid = win.stdout.split()[0] if win.returncode == 0 and win.stdout.strip() else None
+            time.sleep(0.2)
+        assert wid, "the window did not appear"
         xdotool("key", "--window", wid, "s", display=xdisplay)
         deadline = time.time() + 60
         shots = []

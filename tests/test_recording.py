@@ -77,6 +77,30 @@ def test_pvd_lists_every_file_with_its_time(tmp_path):
         np.testing.assert_array_equal(read_vtp(os.path.join(tmp_path, f))["pressure"], t)
 
 
+def test_renderer_draws_a_state_with_nan_and_escaped_particles(tmp_path):
+    import taichi as ti
+    from matplotlib.image import imread
+    sc = get_scene("hydrostatic")
+    s = sc.resolve(COARSE)
+    ps = sc.create_particles(s)
+    renderer = Renderer.for_scene(sc, s, ps, hud_lines=2)
+    x = ps.x.copy()
+    x[0] = np.nan
+    x[1] = (1e30, -1e30)
+    n = ps.n
+    st = {"x": x, "v": np.full((n, 2), np.nan), "p": np.full(n, np.nan), "kind": ps.kind,
+          "alive": np.ones(n, int), "free_surface": np.zeros(n, int), "rho": np.ones(n)}
+    gui = ti.GUI("nan", res=renderer.res, show_gui=False)
+    try:
+        for field in ("pressure", "speed", "kind"):
+            renderer.draw(gui, st, field, hud=["t = nan"])
+        gui.show(str(tmp_path / "f.png"))
+    finally:
+        gui.close()
+    img = imread(str(tmp_path / "f.png"))
+    assert img.shape[:2] == (renderer.res[1], renderer.res[0]) and img.std() > 0.01
+
+
 # ------------------------------------------------------------------ a recorded run
 def _csv_rows(path):
     with open(path, newline="") as f:
