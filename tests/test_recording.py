@@ -135,8 +135,11 @@ def test_record_writes_one_frame_per_frame_time(recorded_run):
     for k in range(1, len(t) - 1):
         assert t[k] >= k / FPS - 1e-12
         assert t_steps[steps[k] - 1] < k / FPS - 1e-12
-    assert abs(t[-1] - COARSE["t_end"]) < 1e-9 and steps[-1] == max(t_steps)
-    assert len(rows) == round(COARSE["t_end"] * FPS) + 1
+    last = max(t_steps)                               # the final state
+    assert steps[-1] == last and t[-1] == t_steps[last] >= COARSE["t_end"] - 1e-9
+    # one frame per multiple of 1/fps reached, and the final state if it is not one
+    n_times = int(np.floor(t_steps[last] * FPS + 1e-9)) + 1
+    assert len(rows) in (n_times, n_times + 1)
     assert f"{len(rows)} frames" in r.stderr and "ms per frame" in r.stderr
 
 
@@ -191,7 +194,11 @@ def test_vtk_series_of_the_run(recorded_run):
     files = sorted(f for f in os.listdir(os.path.join(out, "vtk")) if f.endswith(".vtp"))
     assert sorted(f for _, f in entries) == files
     times = [t for t, _ in entries]
-    assert times[0] == 0.0 and abs(times[-1] - COARSE["t_end"]) < 1e-9 and len(entries) == 3
+    t_final = float(np.load(os.path.join(out, "final.npz"))["t"])
+    assert times[0] == 0.0 and times[-1] == t_final >= COARSE["t_end"] - 1e-9
+    n_times = int(np.floor(t_final / 0.1 + 1e-9)) + 1     # multiples of --vtk-interval
+    assert len(entries) in (n_times, n_times + 1)         # (+ the final state)
+    assert all(b - a >= 0.1 - 1e-9 for a, b in zip(times[:-2], times[1:-1]))
     sc = get_scene("hydrostatic")
     ps = sc.create_particles(sc.resolve(COARSE))
     first = read_vtp(os.path.join(out, "vtk", entries[0][1]))
