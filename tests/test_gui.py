@@ -1,6 +1,7 @@
 """`isph gui` for real: a ti.GUI window on a virtual X display (Xvfb), stepped frame by
 frame, keys through the GUI's own path and through the X server (xdotool), screenshots
 checked for the particles' position; and the no-display exit."""
+import io
 import os
 import shutil
 import subprocess
@@ -80,7 +81,7 @@ def test_gui_app_keys_frames_and_screenshot(xdisplay, tmp_path, monkeypatch):
     sc = get_scene("hydrostatic")
     s = sc.resolve(COARSE)
     app = GuiApp(sc, s, steps_per_frame=2, screenshot_dir=str(tmp_path), field="kind",
-                 out=open(os.devnull, "w"), step_budget_s=None)
+                 out=io.StringIO(), step_budget_s=None)
     try:
         assert app.frame() and app.solver.step_count == 2
         assert app.handle_key(" ") == "pause" and app.paused
@@ -116,6 +117,7 @@ def test_gui_app_keys_frames_and_screenshot(xdisplay, tmp_path, monkeypatch):
         app.handle_key("s")
         app.frame()
         assert len(app.screenshots) == 1 and os.path.getsize(app.screenshots[0]) > 1000
+        assert f"saved {app.screenshots[0]}" in app.out.getvalue()
         box, count = fluid_pixel_box(app.screenshots[0])
         fluid = app.ps.x[app.ps.kind == FLUID]
         assert count > 0.5 * len(fluid)                   # not blank: the particles are drawn
