@@ -604,7 +604,8 @@ def run_sweep(scene, vary: dict, sets: dict, out: str, jobs: int = 1, scheduler=
         "set": {k: format_value(v) for k, v in sets.items()}, "runs": len(tasks),
         "executor": f"dask {scheduler}" if scheduler else f"local, {jobs} jobs",
         "threads_per_run": threads, "command": " ".join(sys.argv)})
-    log(f"sweep {scene.name}: {len(tasks)} runs, {len(records)} already done, "
+    log(f"sweep {scene.name}: {len(tasks)} run{'s' if len(tasks) != 1 else ''}, "
+        f"{len(records)} already done, "
         f"{len(todo)} to run" + (f" on {scheduler}" if scheduler and todo else
                                  f" ({jobs} at a time)" if todo else ""))
     ran = 0
