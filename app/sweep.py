@@ -478,49 +478,73 @@ def _error_value(row, axis):
     return float(v) * axis.get("scale", 1.0)
 
 
+def _style(i):
+    """Colour and marker of group i (20 colours, then the markers change)."""
+    import matplotlib
+    cmap = matplotlib.colormaps["tab20"]
+    return cmap((2 * i) % 20 + (i // 10) % 2), "osD^v<>p"[(i // 20) % 8]
+
+
+def _plain_log_axis(ax):
+    from matplotlib.ticker import FuncFormatter, LogLocator, NullFormatter
+    ax.set_xscale("log")
+    ax.xaxis.set_major_locator(LogLocator(subs=(1.0, 2.0, 5.0)))
+    ax.xaxis.set_major_formatter(FuncFormatter(lambda v, _: f"{v:g}"))
+    ax.xaxis.set_minor_formatter(NullFormatter())
+
+
+MAX_TEXT_LABELS = 8     # more runs than this: numbered points and a key beside the plots
+
+
 def plot_pareto(path: str, scene_name: str, rows: list, axes_spec: list, vary_keys: list,
                 defaults=None):
+    """Error against wall time, one panel per error axis: every run a point with its label
+    (or its row number in sweep.csv and a key, when there are many), the non-dominated runs
+    joined, the failed runs marked x at the top edge."""
     from app.plots import plt, save_figure
     n = len(axes_spec)
-    fig, axs = plt.subplots(1, n, figsize=(6.5 * n, 5), squeeze=False)
+    shown = [i for i, r in enumerate(rows) if r["status"] != "not run"]
+    numbered = len(shown) > MAX_TEXT_LABELS
+    fig, axs = plt.subplots(1, n, figsize=(6.5 * n + (3.2 if numbered else 0), 5),
+                            squeeze=False)
+    label = {i: _short_label(rows[i], vary_keys, defaults) for i in shown}
     for ax, spec in zip(axs[0], axes_spec):
-        pts, idx = [], []
-        failed = []
-        for i, r in enumerate(rows):
+        pts, idx, failed = [], [], []
+        for i in shown:
+            r = rows[i]
             t, e = r.get("wall_time_s"), _error_value(r, spec)
             if r["status"] == "finished" and t is not None and e is not None:
                 pts.append((float(t), e))
                 idx.append(i)
-            elif r["status"] != "not run":
-                failed.append(r)
+            elif r.get("wall_time_s") is not None:
+                failed.append(i)
+        tr = er = 1.0
         if pts:
-            tr = (max(p[0] for p in pts) - min(p[0] for p in pts)) or 1.0
+            tr = math.log(max(p[0] for p in pts) / min(p[0] for p in pts)) or 1.0
             er = (max(p[1] for p in pts) - min(p[1] for p in pts)) or 1.0
         for k, ((t, e), i) in enumerate(zip(pts, idx)):
             ax.plot(t, e, "o", color="C0", ms=5)
-            near = sum(abs(t - pts[j][0]) < 0.04 * tr and abs(e - pts[j][1]) < 0.04 * er
-                       for j in range(k))          # stack the labels of crowded points
-            ax.annotate(_short_label(rows[i], vary_keys, defaults), (t, e), textcoords="offset points",
-                        xytext=(4, 3 - 9 * near), fontsize=7)
+            near = sum(abs(math.log(t / pts[j][0])) < 0.04 * tr and
+                       abs(e - pts[j][1]) < 0.04 * er for j in range(k))
+            ax.annotate(str(i + 1) if numbered else label[i], (t, e),
+                        textcoords="offset points", xytext=(4 + 8 * near, 3), fontsize=7)
         front = pareto_front(pts)
         if front:
             ax.plot([pts[k][0] for k in front], [pts[k][1] for k in front], "-", color="C3",
                     lw=1.2, label="non-dominated runs", zorder=0)
             ax.plot([pts[k][0] for k in front], [pts[k][1] for k in front], "o", color="C3",
-                    ms=7, mfc="none")
+                    ms=8, mfc="none")
         ref = spec.get("reference")
         if ref:
             ax.axhline(ref[1], color="0.5", ls="--", lw=0.8, label=ref[0])
-        for r in failed:           # a failed run: its wall time, drawn at the top edge
-            t = r.get("wall_time_s")
-            if t is None:
-                continue
+        for i in failed:           # a failed run: its wall time, drawn at the top edge
+            t = rows[i]["wall_time_s"]
             ax.plot(t, 0.97, "x", color="C1", ms=8, transform=ax.get_xaxis_transform())
-            ax.annotate(_short_label(r, vary_keys, defaults) + " (failed)", (t, 0.97),
+            ax.annotate((str(i + 1) if numbered else label[i]) + " (failed)", (t, 0.97),
                         xycoords=ax.get_xaxis_transform(), textcoords="offset points",
                         xytext=(4, -10), fontsize=7, color="C1")
-        if pts and max(p[0] for p in pts) > 10 * min(p[0] for p in pts) > 0:
-            ax.set_xscale("log")
+        if pts and max(p[0] for p in pts) > 5 * min(p[0] for p in pts) > 0:
+            _plain_log_axis(ax)
         ax.set_xlabel("wall time of the run [s]")
         ax.set_ylabel(spec["label"])
         ax.grid(alpha=0.3)
@@ -529,31 +553,41 @@ def plot_pareto(path: str, scene_name: str, rows: list, axes_spec: list, vary_ke
         if not pts:
             ax.text(0.5, 0.5, "no finished run with this error", ha="center",
                     transform=ax.transAxes, color="0.4")
-    fig.suptitle(f"{scene_name}: error against wall time ({len(rows)} runs)")
+    if numbered:
+        key = "\n".join(f"{i + 1:>3}  {label[i]}" + ("" if rows[i]["status"] == "finished"
+                                                      else " (failed)") for i in shown)
+        axs[0][-1].text(1.03, 1.0, key, transform=axs[0][-1].transAxes, va="top",
+                        ha="left", fontsize=7, family="monospace")
+    fig.suptitle(f"{scene_name}: error against wall time ({len(shown)} runs)")
     save_figure(fig, path)
 
 
 def plot_convergence(path: str, scene_name: str, rows: list, axes_spec: list,
                      vary_keys: list, defaults=None):
+    """Error against dx, one panel per error axis, one line per combination of the other
+    varied settings (the same colour in every panel)."""
     from app.plots import plt, save_figure
     others = [k for k in vary_keys if k != "dx"]
+    done = [r for r in rows if r["status"] == "finished"]
+    keys = sorted({tuple((k, r.get(k)) for k in others) for r in done},
+                  key=lambda kk: [str(v) for _, v in kk])
+    if defaults is not None:      # the defaults' line first
+        keys.sort(key=lambda kk: _short_label(dict(kk), others, defaults) != "defaults")
     n = len(axes_spec)
-    fig, axs = plt.subplots(1, n, figsize=(6.5 * n, 5), squeeze=False)
+    many = len(keys) > 6
+    fig, axs = plt.subplots(1, n, figsize=(6.5 * n + (2.8 if many else 0), 5), squeeze=False)
     for ax, spec in zip(axs[0], axes_spec):
-        groups = {}
-        for r in rows:
-            e = _error_value(r, spec)
-            if r["status"] != "finished" or e is None:
-                continue
-            key = tuple((k, r[k]) for k in others)
-            groups.setdefault(key, []).append((float(r["dx"]), e))
-        groups = {k: sorted(v) for k, v in groups.items()}
-        for gi, (key, pts) in enumerate(sorted(groups.items())):
-            pts.sort()
+        drawn = False
+        for gi, key in enumerate(keys):
+            pts = sorted((float(r["dx"]), _error_value(r, spec)) for r in done
+                         if tuple((k, r.get(k)) for k in others) == key
+                         and _error_value(r, spec) is not None)
             lab = _short_label(dict(key), others, defaults) if defaults is not None \
                 else (",".join(f"{k}={v}" for k, v in key) or "runs")
-            ax.plot([p[0] for p in pts], [p[1] for p in pts], "o-", color=f"C{gi % 10}",
-                    label=lab)
+            col, mk = _style(gi)
+            ax.plot([p[0] for p in pts], [p[1] for p in pts], "-", marker=mk, color=col,
+                    label=lab, ms=6)
+            drawn = drawn or bool(pts)
         ref = spec.get("reference")
         if ref:
             ax.axhline(ref[1], color="0.5", ls="--", lw=0.8, label=ref[0])
@@ -561,11 +595,15 @@ def plot_convergence(path: str, scene_name: str, rows: list, axes_spec: list,
         ax.set_ylabel(spec["label"])
         ax.invert_xaxis()           # finer to the right
         ax.grid(alpha=0.3)
-        if groups or ref:
-            ax.legend(fontsize=8)
-        if not groups:
+        if not drawn:
             ax.text(0.5, 0.5, "no finished run with this error", ha="center",
                     transform=ax.transAxes, color="0.4")
+    last = axs[0][-1]
+    if keys or any(s.get("reference") for s in axes_spec):
+        if many:
+            last.legend(fontsize=7, loc="upper left", bbox_to_anchor=(1.02, 1.0))
+        else:
+            last.legend(fontsize=8, loc="best")
     fig.suptitle(f"{scene_name}: error against particle spacing")
     save_figure(fig, path)
 
