@@ -87,8 +87,11 @@ def cmd_run(a):
 
 def cmd_resume(a):
     from app.runner import resume_run
+    from app.recording import recording_attachments
+    attach = recording_attachments(a)
     return _guarded(a.run_dir, lambda: resume_run(a.run_dir, t_end=a.t_end, arch=a.arch,
-                                                  threads=a.threads, quiet=a.quiet))
+                                                  threads=a.threads, quiet=a.quiet,
+                                                  attach=attach))
 
 
 def cmd_scenes(a):
@@ -146,6 +149,7 @@ def build_parser():
     rs.add_argument("--arch", default="cpu", choices=["cpu", "cuda", "gpu", "vulkan"])
     rs.add_argument("--threads", type=int, default=None)
     rs.add_argument("--quiet", action="store_true")
+    add_record_options(rs)
     rs.set_defaults(fn=cmd_resume)
     sc = sub.add_parser("scenes", help="list scenes and their settings")
     sc.add_argument("-v", "--verbose", action="store_true", help="every setting with its range")

@@ -129,7 +129,7 @@ class FrameRecorder:
             from app.output import CsvStream
             self.frames_dir = os.path.join(out_dir, "frames")
             os.makedirs(self.frames_dir, exist_ok=True)
-            self.frames = len([f for f in os.listdir(self.frames_dir) if f.endswith(".png")])
+            self.frames = self._cut_back(sim.solver.t)
             self.renderer = Renderer.for_scene(scene, s, ps, res=self.size, hud_lines=2)
             self.gui = ti.GUI(f"isph record: {scene.name}", res=self.renderer.res, show_gui=False)
             self.gui.fps_limit = None          # headless: never wait between frames
@@ -145,6 +145,22 @@ class FrameRecorder:
         sim.finalizers.append(self.finish)
         self.log.info(f"frames: {self.fps:g} per simulated second, {self.renderer.res[0]}x"
                       f"{self.renderer.res[1]}, colour field {self.field}")
+
+    def _cut_back(self, t_now: float) -> int:
+        """Frames already there (a resumed run): keep those at or before the restored time
+        t_now, delete later ones (taken after the checkpoint), return how many are kept."""
+        index = os.path.join(self.frames_dir, "frames.csv")
+        if not os.path.exists(index):
+            return 0
+        from app.output import atomic_write_text
+        with open(index) as f:
+            lines = f.read().splitlines()
+        keep = [ln for ln in lines[1:] if ln and float(ln.split(",")[2]) <= t_now + 1e-12]
+        for fname in os.listdir(self.frames_dir):
+            if fname.endswith(".png") and fname[:-4].isdigit() and int(fname[:-4]) >= len(keep):
+                os.remove(os.path.join(self.frames_dir, fname))
+        atomic_write_text(index, "\n".join(lines[:1] + keep) + "\n")
+        return len(keep)
 
     def _fail(self, what: str, e: BaseException):
         self.failed = True

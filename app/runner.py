@@ -79,8 +79,9 @@ def make_solver(scene, s: dict, arch: str = "cpu", threads: int | None = None, d
 
 
 class Progress:
-    """A progress line: simulated time, wall time, ETA, dt, CG iterations.
-    On a terminal it redraws one line; otherwise it prints a line every `every_s` seconds."""
+    """A progress bar and line: simulated time, wall time, ETA, dt, CG iterations.
+    On a terminal it redraws one line, bar first; otherwise (a CI log) it prints a plain line
+    every `every_s` seconds."""
 
     def __init__(self, t_end, stream=None, every_s=10.0, quiet=False):
         self.t_end, self.stream = t_end, stream or sys.stderr
@@ -105,7 +106,8 @@ class Progress:
         if info is not None:
             msg += f"  dt {info.dt:.2e}  CG {info.cg_iterations:4d}  vmax {info.max_speed:.3f}"
         if self.tty:
-            self.stream.write("\r" + msg + "   ")
+            from app.render import text_bar
+            self.stream.write("\r" + text_bar(frac, 20) + "  " + msg + "   ")
             if force:
                 self.stream.write("\n")
         else:

@@ -129,6 +129,10 @@ class Simulation:
                 self._fire()
             while self.solver.t < self.stop_time - 1e-12 and not self.stop_requested:
                 try:
+                    # the last step may pass stop_time by less than a step: cutting it
+                    # short to land on stop_time was tried, and a step 14 times shorter than
+                    # the one before multiplied the tank's kinetic energy by 14 (the PPE's
+                    # density-error source goes as 1/dt^2)
                     info = self.solver.step()
                 except SolverError as e:
                     raise BlowUp(f"step {self.solver.step_count + 1}, t = {self.solver.t:.6g} s: {e}")

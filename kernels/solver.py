@@ -61,6 +61,7 @@ class SolverParams:
     courant: float = 0.1          # eq. 20: dt <= courant l0 / V_max (paper: 0.1)
     viscous_coef: float = 0.1     # eq. 20: dt <= viscous_coef l0^2 / nu (paper: 0.1)
     force_coef: float = 0.25      # dt <= force_coef sqrt(h / max|a|), a = g + viscous
+    surface_coef: float = 0.02    # dt <= surface_coef sqrt(l0 / g): the free surface's limit
     dt_max: float = 0.005         # largest step, s
     dt: "float | None" = None     # fixed step in s; None for the adaptive step
     fixed_dt_check: str = "cut"   # a fixed dt above dt_limit(): "cut" to it, or "stop"
@@ -172,7 +173,12 @@ class ISPHSolver:
         self.pcell = ti.field(ti.i32, shape=n)
         self.rank = ti.field(ti.i32, shape=n)
         self.sorted_idx = ti.field(ti.i32, shape=n)
-        self.max_nbr = prm.max_neighbours
+        # capacity: the setting, or 1.5 times a lattice's count within 2h + skin if that is
+        # more (h = 2 l0 has 69 lattice neighbours within 4.6 l0: 64 would overflow at once)
+        r = self.r_list / ps.dx
+        k = np.arange(-int(r) - 1, int(r) + 2)
+        lattice = int(np.sum(k[:, None] ** 2 + k[None, :] ** 2 <= r * r))
+        self.max_nbr = max(prm.max_neighbours, int(math.ceil(1.5 * lattice)))
         self.nbr_count = ti.field(ti.i32, shape=n)
         self.nbr = ti.field(ti.i32, shape=(n, self.max_nbr))
 
@@ -916,8 +922,9 @@ class ISPHSolver:
 
     # ------------------------------------------------------------------ time step
     def stable_dt(self) -> float:
-        """Eq. 20 with a force criterion and a largest step:
-        min(courant l0/V_max, viscous_coef l0^2/nu, force_coef sqrt(h/|a|max), dt_max)."""
+        """Eq. 20 with a force criterion, a free-surface criterion and a largest step:
+        min(courant l0/V_max, viscous_coef l0^2/nu, force_coef sqrt(h/|a|max),
+        surface_coef sqrt(l0/g), dt_max)."""
         prm = self.params
         if self.last_vmax is None:      # no step yet: the corrector has not measured it
             self._fluid_stats()
@@ -930,6 +937,13 @@ class ISPHSolver:
             cands.append(prm.viscous_coef * self.dx ** 2 / prm.nu)
         if self.last_accel > 0:
             cands.append(prm.force_coef * math.sqrt(self.h_val / self.last_accel))
+        if prm.surface_coef > 0 and prm.g > 0:
+            # measured on the tank at rest (dx = 0.02 unless said): dt = 0.099 sqrt(l0/g)
+            # (dx = 0.004) threw surface particles at 3.7 m/s within 0.05 s; at 0.044 the
+            # surface layer's kinetic energy grew 50-fold between 3 s and 5 s (0.4 m/s); at
+            # 0.03 it began to grow after 7 s; at 0.02 the largest speed stayed under
+            # 0.091 m/s for 12 s.  The force criterion allowed 0.12 sqrt(l0/g).
+            cands.append(prm.surface_coef * math.sqrt(self.dx / prm.g))
         return min(cands)
 
     COURANT_LIMIT = 0.5     # the largest Courant number any step may take (the setting's cap)
@@ -950,6 +964,24 @@ class ISPHSolver:
             cands.append(prm.force_coef * math.sqrt(self.h_val / self.last_accel))
         return min(cands)
 
+    def next_dt(self) -> tuple:
+        """(dt, cut): the step the next step() takes by itself, the fixed dt or eq. 20's, and
+        whether a fixed dt was cut to dt_limit().  Raises SolverError for a fixed dt above
+        the limit with fixed_dt_check "stop"."""
+        prm = self.params
+        if prm.dt is None:
+            return self.stable_dt(), False
+        dt, lim = prm.dt, self.dt_limit()
+        if dt <= lim:
+            return dt, False
+        if prm.fixed_dt_check == "stop":
+            raise SolverError(
+                f"the fixed dt = {dt:g} s exceeds the stability limit {lim:.3g} s "
+                f"(eq. 20 at Courant {self.COURANT_LIMIT} with V_max = "
+                f"{self.last_vmax:.3g} m/s, and the force criterion); set a smaller "
+                f"'dt', dt=null for the adaptive step, or fixed_dt_check=cut")
+        return lim, True
+
     def step(self, dt: float | None = None) -> StepInfo:
         """Advance one step of length dt (default: the fixed dt, else the adaptive one).
         A fixed dt above dt_limit() is cut to it (fixed_dt_check "cut", flagged in
@@ -957,18 +989,7 @@ class ISPHSolver:
         prm = self.params
         dt_cut = False
         if dt is None:
-            if prm.dt is not None:
-                dt, lim = prm.dt, self.dt_limit()
-                if dt > lim:
-                    if prm.fixed_dt_check == "stop":
-                        raise SolverError(
-                            f"the fixed dt = {dt:g} s exceeds the stability limit {lim:.3g} s "
-                            f"(eq. 20 at Courant {self.COURANT_LIMIT} with V_max = "
-                            f"{self.last_vmax:.3g} m/s, and the force criterion); set a smaller "
-                            f"'dt', dt=null for the adaptive step, or fixed_dt_check=cut")
-                    dt, dt_cut = lim, True
-            else:
-                dt = self.stable_dt()
+            dt, dt_cut = self.next_dt()
         tm = {}
         t0 = time.perf_counter()
         self.build_neighbours(self.x)

@@ -112,9 +112,16 @@ ENGINE_SETTINGS = {
     "viscous_coef": Spec("float", "eq. 20 coefficient: dt <= viscous_coef l0^2 / nu",
                          min=0.0, max=0.5, exclusive_min=True),
     "dt_max": Spec("float", "largest adaptive step [s]", min=0.0, max=0.1, exclusive_min=True),
+    "surface_coef": Spec("float", "adaptive step: dt <= surface_coef sqrt(l0/g); water at "
+                         "rest stays at rest at 0.02, its surface boils at 0.04 and up; "
+                         "0 disables", min=0.0, max=1.0),
     "cg_tol": Spec("float", "CG relative residual tolerance", min=1e-14, max=1e-1),
     "cg_max_iter": Spec("int", "CG iteration cap per step", min=1, max=100000),
-    "beta": Spec("float", "free surface where rho* < beta rho0", min=0.5, max=0.9999),
+    # below 0.93 the dam break blew up (beta = 0.9: a particle through the wall at t = 0.11 s,
+    # the step shrunk 8-fold before it): surface particles with rho* down to 0.9 rho0 then
+    # carry an unknown whose source asks for tension, and the surface layer clumps
+    "beta": Spec("float", "free surface where rho* < beta rho0 (below 0.93 the surface clumps "
+                 "and runs blow up)", min=0.93, max=0.9999),
     "fs_position_divergence": Spec(
         "float", "also free surface where div r < this (2 in the bulk); null disables",
         min=0.0, max=2.0, nullable=True),
@@ -152,7 +159,7 @@ ENGINE_SETTINGS = {
 
 ENGINE_DEFAULTS = {
     "dx": 0.01, "h_over_dx": 1.2, "dt": None, "courant": 0.1, "viscous_coef": 0.1,
-    "dt_max": 0.002, "cg_tol": 1e-4, "cg_max_iter": 2000, "beta": 0.97,
+    "dt_max": 0.002, "surface_coef": 0.02, "cg_tol": 1e-4, "cg_max_iter": 2000, "beta": 0.97,
     "fs_position_divergence": None, "density_relaxation": 1.0, "pressure_gradient": "hybrid",
     "position_update": "trapezoid", "nu": 1.0e-6, "t_end": 1.0, "output_interval": 0.1,
     "gauge_interval": 0.01, "log_every": 1, "precision": "f64", "n_dummy": 2,
@@ -161,7 +168,7 @@ ENGINE_DEFAULTS = {
 }
 
 # the SolverParams fields the engine settings map to
-SOLVER_KEYS = ["h_over_dx", "dt", "courant", "viscous_coef", "dt_max", "cg_tol", "cg_max_iter",
+SOLVER_KEYS = ["h_over_dx", "dt", "courant", "viscous_coef", "dt_max", "surface_coef", "cg_tol", "cg_max_iter",
                "beta", "fs_position_divergence", "density_relaxation", "pressure_gradient",
                "position_update", "nu", "precision", "max_neighbours", "wall_contact",
                "cg_preconditioner", "shifting", "fixed_dt_check"]

@@ -1,0 +1,160 @@
+"""Stability at the extremes of the knobs a user can turn (issue 6).
+
+Every run here asserts the same four things: it finished (no NaN: the run loop's NaN checker
+raises otherwise), no fluid particle crossed a wall (every alive fluid particle lies inside the
+scene's boundary outline and above its bed), the largest speed stayed bounded, and the pressure
+solve converged at every step.  The bound on speed is physical: a dam break's front runs at
+2 sqrt(g H) (Ritter), so nothing should move faster than 2 sqrt(2 g H) with H the deepest water
+(a particle falling freely from the top of the column reaches sqrt(2 g H)).
+
+Where the solver refuses: dx, courant (<= 0.5), beta (0.5 .. 0.9999), h_over_dx (1 .. 2) are
+range-checked settings; a fixed dt above dt_limit() (eq. 20 at Courant 0.5 and the force
+criterion) is cut to it, or stops the run with fixed_dt_check=stop.
+"""
+import math
+import os
+
+import numpy as np
+import pytest
+
+from app.runner import RunData, run_scene
+from app.simulation import BlowUp
+from kernels.particles import FLUID
+from scenes import get_scene
+
+G = 9.81
+
+
+def run(tmp_path, scene_name, **over):
+    sc = get_scene(scene_name)
+    s = sc.resolve(over)
+    out = str(tmp_path / f"{scene_name}")
+    summary = run_scene(sc, s, out, force=True, quiet=True, make_report=False)
+    return sc, s, summary, RunData(out)
+
+
+def assert_stable(sc, s, summary, rd, depth):
+    """Finished, contained, bounded, converged."""
+    assert summary["status"] == "finished"
+    assert summary["cg_non_converged_steps"] == 0
+    assert np.all(rd.log["cg_converged"] == 1)
+    vmax = float(np.max(rd.log["max_speed"]))
+    assert math.isfinite(vmax) and vmax < 2.0 * math.sqrt(2.0 * G * depth), vmax
+    ps = sc.create_particles(s)
+    line = np.asarray(ps.outlines[0])
+    st = rd.final_state
+    fl = (st["kind"] == FLUID) & (st["alive"] == 1)
+    x, y = st["x"][fl, 0], st["x"][fl, 1]
+    assert np.all((x > line[:, 0].min()) & (x < line[:, 0].max()))
+    assert np.all(y > np.asarray(sc.bed_elevation(s, x)))
+    if ps.outlet_x is None:                   # a closed box keeps every particle
+        assert int(fl.sum()) == ps.count(FLUID)
+    return vmax
+
+
+DAM = dict(t_end=0.17)                          # the surge front reaches x = 3.2 a
+DAM_DEPTH = 0.1143
+
+
+def front_moved(rd):
+    return float(rd.probes["front"][-1]) > 2.5 * 0.05715
+
+
+def test_coarsest_dx_open_channel(tmp_path):
+    """ozmen2014 at dx = 0.05 (5 particles deep, 465 fluid particles) for 2 s."""
+    sc, s, summary, rd = run(tmp_path, "ozmen2014", dx=0.05, t_end=2.0, output_interval=1.0)
+    assert_stable(sc, s, summary, rd, s["h0"])
+    assert summary["particles"]["fluid"] == 93 * 5
+
+
+def test_finest_dx_tank(tmp_path):
+    """The hydrostatic tank at dx = 0.004 (15,000 fluid particles) for 0.1 s."""
+    sc, s, summary, rd = run(tmp_path, "hydrostatic", dx=0.004, t_end=0.1, output_interval=0.1)
+    vmax = assert_stable(sc, s, summary, rd, s["depth"])
+    assert vmax < 0.1
+
+
+def test_largest_courant(tmp_path):
+    sc, s, summary, rd = run(tmp_path, "dambreak", courant=0.5, **DAM)
+    assert_stable(sc, s, summary, rd, DAM_DEPTH)
+    assert front_moved(rd)
+
+
+def test_fixed_dt_above_limit_is_cut_and_said(tmp_path, capsys):
+    sc, s, summary, rd = run(tmp_path, "dambreak", dt=0.01, **DAM)
+    assert_stable(sc, s, summary, rd, DAM_DEPTH)
+    assert summary["dt_cut_steps"] == len(rd.log["dt"]) > 0
+    assert np.all(rd.log["dt"] < 0.01)
+    assert "above the stability limit" in capsys.readouterr().err
+
+
+def test_fixed_dt_above_limit_refused_with_stop(tmp_path):
+    with pytest.raises(BlowUp) as e:
+        run(tmp_path, "dambreak", dt=0.01, fixed_dt_check="stop", **DAM)
+    assert "'dt'" in str(e.value) and "stability limit" in str(e.value)
+    assert os.path.exists(tmp_path / "dambreak" / "INCOMPLETE")
+
+
+@pytest.mark.parametrize("nu", [0.0, 1e-4])        # inviscid, 100 x water
+def test_viscosity_extremes(tmp_path, nu):
+    sc, s, summary, rd = run(tmp_path, "dambreak", nu=nu, **DAM)
+    assert_stable(sc, s, summary, rd, DAM_DEPTH)
+    assert front_moved(rd)
+
+
+@pytest.mark.parametrize("beta", [0.93, 0.999])
+def test_free_surface_threshold_extremes(tmp_path, beta):
+    sc, s, summary, rd = run(tmp_path, "dambreak", beta=beta, **DAM)
+    assert_stable(sc, s, summary, rd, DAM_DEPTH)
+    assert front_moved(rd)
+
+
+def test_free_surface_threshold_below_limit_refused():
+    """beta = 0.9 blew the dam break up (t = 0.11 s, a particle through the wall): refused."""
+    from scenes.base import SettingError
+    with pytest.raises(SettingError) as e:
+        get_scene("dambreak").resolve({"beta": 0.9})
+    assert "'beta'" in str(e.value) and "0.93" in str(e.value)
+
+
+@pytest.mark.parametrize("h_over_dx", [1.0, 2.0])
+def test_smoothing_length_extremes(tmp_path, h_over_dx):
+    """h = l0 and h = 2 l0 (the neighbour capacity grows with h: 104 per particle at 2 l0)."""
+    sc, s, summary, rd = run(tmp_path, "dambreak", h_over_dx=h_over_dx, **DAM)
+    assert_stable(sc, s, summary, rd, DAM_DEPTH)
+    assert front_moved(rd)
+
+
+def test_hydrostatic_long_hold(tmp_path):
+    """10 s at rest: no drift of the level or of the largest speed.  With dt at the free
+    surface's limit 0.044 sqrt(l0/g) (before surface_coef) the surface layer's kinetic energy
+    grew 50-fold between 3 and 5 s (0.4 m/s); at 0.02 (the default) measured over 12 s: the
+    largest speed 0.091 m/s (in the first second), kinetic energy 0.0066 -> 0.0108 J/m."""
+    sc, s, summary, rd = run(tmp_path, "hydrostatic", t_end=10.0, output_interval=5.0)
+    vmax = assert_stable(sc, s, summary, rd, s["depth"])
+    assert vmax < 0.12
+    t, sp, ke = rd.log["t"], rd.log["max_speed"], rd.log["kinetic_energy"]
+    late = t > 8.0
+    assert sp[late].max() < 0.1 and np.median(sp[late]) < 0.05
+    assert ke[late].max() < 3.0 * ke[(t > 0.5) & (t < 2.0)].max()      # no growing mode
+    from app.gauges import surface_elevation
+    h = s["h_over_dx"] * s["dx"]
+    for x in (0.15, 0.3, 0.45):
+        assert abs(surface_elevation(x, rd.final_state, s["dx"], h) - s["depth"]) < 0.25 * s["dx"]
+
+
+SMALL_SILL = dict(flume_length=6.0, gate_x=1.0, reservoir_depth=0.3, sill_toe=2.0,
+                  sill_base=1.0, sill_height=0.1, wall_height=0.5, gauges=[1.5, 5.0],
+                  dx=0.02, t_end=1.0, output_interval=0.5)
+
+
+@pytest.mark.parametrize("pool_level, layers", [(0.02, 1), (0.04, 2)])
+def test_thin_pool_layer(tmp_path, pool_level, layers):
+    """A pool one or two particles deep, settled, stays in place while the bore comes."""
+    sc, s, summary, rd = run(tmp_path, "sill", pool_level=pool_level, **SMALL_SILL)
+    assert sc.pool_level_discrete(s) == pytest.approx(layers * s["dx"])
+    assert_stable(sc, s, summary, rd, s["reservoir_depth"])
+    pr = rd.probes
+    before = pr["front"] < s["sill_toe"]
+    assert before.sum() > 5
+    assert pr["pool_flat_max_speed"][before].max() < 0.1
