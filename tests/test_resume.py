@@ -135,3 +135,21 @@ def test_sigterm_exit_code_and_finished_run_extended(tmp_path):
 def test_resume_refuses_folder_without_checkpoint(tmp_path):
     r = isph("resume", str(tmp_path))
     assert r.returncode == 2 and "no run" in r.stderr
+
+
+def test_recorded_run_resumed_keeps_one_frame_per_time(tmp_path):
+    """Frames taken after the checkpoint are dropped on resume, so none is repeated."""
+    out = str(tmp_path / "run")
+    rec = ["--record", "--fps", "50"]
+    proc = start("run", "dambreak", "--out", out, *SETS, *rec, "--set", "checkpoint_interval=0.03")
+    wait_until(out, 0.075, proc)
+    proc.kill()
+    proc.wait(timeout=60)
+    r = isph("resume", out, "--threads", "1", "--quiet", *rec)
+    assert r.returncode == 0, r.stderr
+    index = rows(os.path.join(out, "frames", "frames.csv"))
+    t = np.array([float(row[2]) for row in index[1:]])
+    assert np.all(np.diff(t) > 0)                          # no frame twice
+    assert len(t) >= 5 + 1                                 # t = 0, 0.02, ..., 0.1
+    pngs = [f for f in os.listdir(os.path.join(out, "frames")) if f.endswith(".png")]
+    assert len(pngs) == len(t)
