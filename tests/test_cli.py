@@ -70,3 +70,26 @@ def test_existing_run_not_overwritten(tmp_path):
     r = run_cli(["run", "hydrostatic", "--out", str(out), "--set", "t_end=0.01"], cwd=tmp_path)
     assert r.returncode == 2 and "--force" in r.stderr
     assert (out / "summary.json").read_text() == "{}"
+
+
+@pytest.mark.parametrize("scene, yaml_text, setting, allowed", [
+    ("ozmen2014", "hump_lenght: 1.0\n", "hump_lenght", "known:"),               # unknown key
+    ("ozmen2014", "dx: fine\n", "'dx'", "allowed: float (0.0, 1.0]"),             # wrong type
+    ("ozmen2014", "dx: -0.014\n", "'dx'", "allowed: float (0.0, 1.0]"),           # negative
+    ("ozmen2014", "dx: 0\n", "'dx'", "allowed: float (0.0, 1.0]"),                # zero
+    ("ozmen2014", "hump_height: 0.35\n", "'hump_height'", "allowed: [0, 0.3)"),   # over the wall
+    ("sill", "gauges: [19.5, 40.0]\n", "'gauges'", "allowed: (0, flume_length = 38.0)"),
+    ("dambreak", "gauges: [0.5]\n", "'gauges'", "allowed: (0, 0.4572)"),
+    ("ozmen2014", "reservoir_length: 9.0\n", "'reservoir_length'", "allowed: (0, 8.9)"),
+    ("sill", "gate_x: 40.0\n", "'gate_x'", "allowed: (0, flume_length = 38.0)"),
+])
+def test_bad_yaml_names_setting_and_range(tmp_path, capsys, scene, yaml_text, setting, allowed):
+    """One clear error naming the setting and its allowed range, exit 2, no output folder."""
+    cfg = tmp_path / "settings.yaml"
+    cfg.write_text(yaml_text)
+    out = tmp_path / "run"
+    assert main(["run", scene, "--config", str(cfg), "--out", str(out)]) == 2
+    err = capsys.readouterr().err
+    assert err.count("isph: error:") == 1
+    assert setting in err and allowed in err, err
+    assert not out.exists()
