@@ -27,16 +27,18 @@ step; the initial field is the first solve's warm start.  The probes pool_max_sp
 pool) and pool_flat_max_speed (pool particles over the flat bed) measure the rest; metrics()
 reports them over the first 0.5 s and until the front reaches the sill toe.
 
-Known defect (measured here): the pool does not stay fully at rest.  Where the water is one or
-two particles deep (the thin edge on the sill face, and the whole pool at coarse dx) all its
-particles are free surface (p = 0).  Before the solver gave wall particles under free-surface
-fluid a pressure unknown (`wall_wet_by_surface`), that edge fell onto the face and was kicked
-off at several m/s (runs at dx = 0.06 and 0.08 stopped at t = 1.5 s and 2.1 s).  Now, at
-dx = 0.06 with the paper's density_relaxation = 1, the run is stable and the pool's fastest
-particle over the first 0.5 s moves at 0.46 m/s (0.37 m/s over the flat bed; 0.45 and 0.37 with
-density_relaxation = 0.1, so the relaxation no longer matters here); the median pool speed is of
-order 0.01 m/s.  The disturbance is a thin-layer effect of the scheme and shrinks as the pool
-gets more particles deep.
+Water at rest (settle_time, default 1 s): before t = 0 the pool is run alone (the reservoir
+held out), its velocities damped by exp(-dt / 0.1 s) each step, then every velocity is set to
+zero (ISPHSolver.settle).  At dx = 0.05 the pool's fastest particle over the first 0.5 s fell
+from 0.43 m/s to 0.045 m/s (0.14 to 0.021 m/s over the flat bed).
+
+Known defect (measured here): at dx = 0.05 the pool is 3 particles deep, and after the gate
+opens it stirs up again long before the bore arrives, from the thin edge on the sill face
+(disturbances start at x = 31.2-31.5 m): its fastest particle reaches 0.2 m/s by 1.2 s and
+0.4-0.67 m/s by the time the front reaches the sill toe.  At dx = 0.025 (6 particles deep; a
+16 m flume with the same sill and pool, 3 s) the pool over the flat bed stayed under
+0.026 m/s until the front reached it, the thin edge on the face up to 0.2 m/s.  A flat
+4-particle-deep tank at dx = 0.05 stays under 0.14 m/s.
 
 Gauges: named G<n>, n = round(x - gate_x) (metres downstream of the gate, as the data are).
 gauges.csv holds the free-surface elevation above y = 0 (app/gauges.py); metrics and the report

@@ -178,13 +178,12 @@ def test_run_mass_exact(scene, run):
 
 
 def test_pool_at_rest_before_bore(scene, run):
-    """Measured at dx = 0.05 over the first 0.5 s (snapshots every 0.1 s, probes every 0.02 s):
-    median pool speed <= 0.008 m/s; at most 30 of the 424 pool particles (7 %) faster than
-    0.05 m/s; the pool over the flat bed <= 0.14 m/s (its fastest particle is the top one at the
-    end wall); the 34 particles of the thin edge on the sill face up to 0.7 m/s in the snapshots
-    and 1.0 m/s in the probes (a known defect, see the docstring of scenes/sill.py: with the
-    paper's density_relaxation = 1 they reach 4 m/s and are thrown out of the flume).  The front
-    is then still 5 m from the sill."""
+    """The pool is settled before t = 0 (settle_time 1 s: run alone, damped, velocities then
+    zeroed).  Measured at dx = 0.05 over the first 0.5 s (two runs): the pool's fastest
+    particle 0.044 and 0.045 m/s, 0.021 m/s over the flat bed, median <= 0.0044 m/s, none of
+    the 424 faster than 0.05 m/s in the snapshots (without settling: 0.43 m/s, 0.14 m/s over
+    the flat bed, 7 % faster than 0.05 m/s).  The front is then still 5 m from the sill.  Later
+    the 3-particle-deep pool stirs up (a known defect, see the docstring of scenes/sill.py)."""
     s, out, summary, rd = run
     n_res = scene.reservoir_count(s)
     snaps = [st for st in _snapshots(rd) if st["t"] <= 0.5 + 1e-9]
@@ -193,18 +192,19 @@ def test_pool_at_rest_before_bore(scene, run):
         f = np.flatnonzero(st["kind"] == FLUID)
         pool = f[f >= n_res]
         sp = np.linalg.norm(st["v"][pool], axis=1)
-        assert np.median(sp) < 0.02
-        assert np.mean(sp > 0.05) < 0.12      # 7 % measured
+        assert np.median(sp) < 0.01
+        assert np.mean(sp > 0.05) < 0.02
         flat = st["x"][pool, 0] > 31.5
-        assert sp[flat].max() < 0.2
-        assert sp.max() < 1.5
+        assert sp[flat].max() < 0.05
+        assert sp.max() < 0.1
     pr = rd.probes
     early = pr["t"] <= 0.5 + 1e-9
-    assert pr["pool_flat_max_speed"][early].max() < 0.2
-    assert pr["pool_max_speed"][early].max() < 1.5
+    assert pr["pool_flat_max_speed"][early].max() < 0.05
+    assert pr["pool_max_speed"][early].max() < 0.1
     assert pr["front"][early].max() < 20.0
     m = summary["metrics"]
-    assert m["pool_flat_max_speed_first_0.5s"] < 0.2
+    assert m["pool_flat_max_speed_first_0.5s"] < 0.05
+    assert rd.config["settling"]["steps"] > 0
 
 
 def test_front_reaches_G10(scene, run):
