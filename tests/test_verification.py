@@ -20,8 +20,9 @@ def hydrostatic_run(tmp_path_factory):
 
 def test_hydrostatic_pressure(hydrostatic_run):
     # at rest, p = rho0 g (H - y) in the interior (RMS over interior fluid, relative to rho0 g H).
-    # Measured: 2.45 % at dx = 0.02 (2.24 % at 0.01): Dirichlet p = 0 sits at the centres of the
-    # free-surface particles, half a spacing below the surface; the 2 % is not reached.
+    # Measured: 2.25 % at dx = 0.02 (2.45 % before the free-surface step bound; 2.24 % at
+    # 0.01): Dirichlet p = 0 sits at the centres of the free-surface particles, half a
+    # spacing below the surface; the 2 % is not reached.
     m = hydrostatic_run[3]["metrics"]
     assert m["pressure_rms_error"] < 0.026
 
