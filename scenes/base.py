@@ -113,7 +113,7 @@ ENGINE_SETTINGS = {
                          min=0.0, max=0.5, exclusive_min=True),
     "dt_max": Spec("float", "largest adaptive step [s]", min=0.0, max=0.1, exclusive_min=True),
     "surface_coef": Spec("float", "adaptive step: dt <= surface_coef sqrt(l0/g); a tank at "
-                         "rest held 8-12 s at 0.02 before its top row broke up, 3 s at 0.044; "
+                         "rest held 10 s at 0.02 in 4 runs of 5 (9 s in one), 3 s at 0.044; "
                          "0 disables", min=0.0, max=1.0),
     "cg_tol": Spec("float", "CG relative residual tolerance", min=1e-14, max=1e-1),
     "cg_max_iter": Spec("int", "CG iteration cap per step", min=1, max=100000),

@@ -130,11 +130,12 @@ def test_hydrostatic_long_hold(tmp_path):
 
     Measured at dx = 0.02 (600 particles), largest speed per second of simulated time: with
     dt = 0.002 s (0.044 sqrt(l0/g)) the surface layer's kinetic energy grew 50-fold between 3 and
-    5 s (0.47 m/s); at the default surface_coef 0.02 (dt 0.0009 s) four runs stayed under
-    0.09 m/s until 8-10 s, then one stayed so to 12 s (0.077) and three had the top row break up
-    (0.23, 0.30 and 0.44 m/s by 9-12 s; also with surface_coef 0.015 and density_relaxation
-    0.5).  In every run the level stayed within 0.2 dx and the bulk below the top three rows at
-    rest (median speed 0.005-0.027 m/s).  The bound below is the worst seen plus a margin."""
+    5 s (0.47 m/s); at the default surface_coef 0.02 (dt 0.0009 s) four runs of five stayed
+    under 0.091 m/s for 10 s (one to 12 s) and one had its top row break up at 9-10 s
+    (0.23 m/s); with surface_coef 0.015 it broke up at 8 s (0.44 m/s), with
+    density_relaxation 0.5 at 10 s (0.30 m/s).  In every run the level stayed within 0.2 dx and
+    the bulk below the top three rows at rest (median speed 0.005-0.027 m/s).  The bound below
+    is the worst seen plus a margin."""
     sc, s, summary, rd = run(tmp_path, "hydrostatic", t_end=10.0, output_interval=5.0)
     vmax = assert_stable(sc, s, summary, rd, s["depth"])
     assert vmax < 0.5
