@@ -238,6 +238,7 @@ class VtkRecorder:
         self.sim = sim
         try:
             self.series = VtkSeries(os.path.join(out_dir, "vtk"), self.encoding)
+            self.series.cut_after(sim.solver.t)      # resumed: later files are re-made
             interval = float(self.interval or s["output_interval"])
         except Exception as e:
             self._fail("could not start the VTK writer", e)

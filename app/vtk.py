@@ -162,6 +162,16 @@ class VtkSeries:
         self.pvd_path = os.path.join(directory, f"{name}.pvd")
         self.entries = read_pvd(self.pvd_path) if os.path.exists(self.pvd_path) else []
 
+    def cut_after(self, t: float):
+        """Drop the files after simulated time t (a resumed run goes on from t)."""
+        keep = [(tt, f) for tt, f in self.entries if tt <= t + 1e-12]
+        for tt, f in self.entries[len(keep):]:
+            if os.path.exists(os.path.join(self.dir, f)):
+                os.remove(os.path.join(self.dir, f))
+        if len(keep) != len(self.entries):
+            self.entries = keep
+            write_pvd(self.pvd_path, self.entries)
+
     def write(self, state: dict, t: float) -> str:
         fname = f"{self.name}_{len(self.entries):06d}.vtp"
         pts, data = particle_point_data(state)

@@ -75,6 +75,13 @@ def test_pvd_lists_every_file_with_its_time(tmp_path):
     assert len(set(names)) == 4
     for t, f in entries[:3]:
         np.testing.assert_array_equal(read_vtp(os.path.join(tmp_path, f))["pressure"], t)
+    # resumed from a checkpoint at t = 0.2: the files after it go, the series goes on from it
+    resumed = VtkSeries(str(tmp_path))
+    resumed.cut_after(0.2)
+    assert read_pvd(series.pvd_path) == list(zip(times[:2], names[:2]))
+    assert not os.path.exists(os.path.join(tmp_path, names[2]))
+    f = resumed.write(st, 0.25)
+    assert read_pvd(series.pvd_path)[-1] == (0.25, f) and len(read_pvd(series.pvd_path)) == 3
 
 
 def test_renderer_draws_a_state_with_nan_and_escaped_particles(tmp_path):
