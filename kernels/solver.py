@@ -921,15 +921,19 @@ class ISPHSolver:
         return {"duration_s": duration, "steps": steps, "last_max_speed": last_speed}
 
     # ------------------------------------------------------------------ time step
+    def _largest_speed(self) -> float:
+        """The largest fluid speed of the last corrector (measured here before the first step)."""
+        if self.last_vmax is None:
+            self._fluid_stats()
+            self.last_vmax = float(self.max_speed[None])
+        return self.last_vmax
+
     def stable_dt(self) -> float:
         """Eq. 20 with a force criterion, a free-surface criterion and a largest step:
         min(courant l0/V_max, viscous_coef l0^2/nu, force_coef sqrt(h/|a|max),
         surface_coef sqrt(l0/g), dt_max)."""
         prm = self.params
-        if self.last_vmax is None:      # no step yet: the corrector has not measured it
-            self._fluid_stats()
-            self.last_vmax = float(self.max_speed[None])
-        vmax = self.last_vmax
+        vmax = self._largest_speed()
         cands = [prm.dt_max]
         if vmax > 0:
             cands.append(prm.courant * self.dx / vmax)
@@ -953,12 +957,10 @@ class ISPHSolver:
         """The largest step the scheme stands, whatever the settings: eq. 20 with the largest
         coefficients allowed (Courant 0.5, viscous 0.5) and the force criterion."""
         prm = self.params
-        if self.last_vmax is None:
-            self._fluid_stats()
-            self.last_vmax = float(self.max_speed[None])
+        vmax = self._largest_speed()
         cands = [math.inf]
-        if self.last_vmax > 0:
-            cands.append(self.COURANT_LIMIT * self.dx / self.last_vmax)
+        if vmax > 0:
+            cands.append(self.COURANT_LIMIT * self.dx / vmax)
         if prm.nu > 0:
             cands.append(0.5 * self.dx ** 2 / prm.nu)
         if self.last_accel > 0:

@@ -88,6 +88,19 @@ def eq22(computed, experiment):
     return abs(computed - experiment) / experiment * 100.0
 
 
+def _finish_panels(fig, axes, xlabel, title, out_dir, fname):
+    """Axis labels (h / h0 on the left column), one legend, the title; saved, name returned."""
+    from app.plots import save_figure
+    for ax in axes[-1]:
+        ax.set_xlabel(xlabel)
+    for ax in axes[:, 0]:
+        ax.set_ylabel("h / h0")
+    axes[0, 0].legend(fontsize=8, loc="upper right")
+    fig.suptitle(title)
+    save_figure(fig, os.path.join(out_dir, fname))
+    return fname
+
+
 class Ozmen2014(Scene):
     name = "ozmen2014"
     defaults_file = os.path.join(os.path.dirname(__file__), "ozmen2014.yaml")
@@ -323,14 +336,8 @@ class Ozmen2014(Scene):
             ax.set_title(f"T = {row['T']:.2f} (t = {row['t']:.2f} s)")
             ax.set_ylim(-0.05, 1.1)
             ax.grid(alpha=0.3)
-        for ax in axes[-1]:
-            ax.set_xlabel("x / h0")
-        for ax in axes[:, 0]:
-            ax.set_ylabel("h / h0")
-        axes[0, 0].legend(fontsize=8, loc="upper right")
-        fig.suptitle(f"{self.name}: free-surface profiles (dx = {s['dx']:g} m)")
-        save_figure(fig, os.path.join(out_dir, "profiles.png"))
-        files.append("profiles.png")
+        files.append(_finish_panels(fig, axes, "x / h0", f"{self.name}: free-surface profiles "
+                                    f"(dx = {s['dx']:g} m)", out_dir, "profiles.png"))
 
         # --- gauges: six panels
         g = run.gauges
@@ -352,14 +359,8 @@ class Ozmen2014(Scene):
             ax.set_xlim(0, max(Tmax, 45.0))
             ax.set_ylim(-0.05, 1.1)
             ax.grid(alpha=0.3)
-        for ax in axes[-1]:
-            ax.set_xlabel("T = t sqrt(g/h0)")
-        for ax in axes[:, 0]:
-            ax.set_ylabel("h / h0")
-        axes[0, 0].legend(fontsize=8, loc="upper right")
-        fig.suptitle(f"{self.name}: gauge histories (dx = {s['dx']:g} m)")
-        save_figure(fig, os.path.join(out_dir, "gauges.png"))
-        files.append("gauges.png")
+        files.append(_finish_panels(fig, axes, "T = t sqrt(g/h0)", f"{self.name}: gauge "
+                                    f"histories (dx = {s['dx']:g} m)", out_dir, "gauges.png"))
 
         # --- pressure field at T = 29.69 (t = 4.74 s)
         t_p = self.t_of_T(s, PRESSURE_T)

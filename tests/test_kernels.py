@@ -91,25 +91,28 @@ def test_kernel_integrates_to_one_cartesian():
     assert abs(integral - 1.0) < 1e-8, integral
 
 
-def test_kernel_integrates_to_one_radial():
-    # Law: int_0^2h W(r) 2 pi r dr = 1 (Gauss-Legendre on [0,h] and [h,2h], exact for polynomials)
-    h = 0.013
+def radial_integral(f, h):
+    """int_0^2h f(r) 2 pi r dr by Gauss-Legendre on [0, h] and [h, 2h] (the spline's two
+    polynomial pieces, so exact for them)."""
     g, wg = np.polynomial.legendre.leggauss(8)
     total = 0.0
     for a, b in [(0.0, h), (h, 2 * h)]:
         r = 0.5 * (b - a) * g + 0.5 * (a + b)
-        total += 0.5 * (b - a) * np.sum(wg * w_numpy(r, h) * 2 * np.pi * r)
+        total += 0.5 * (b - a) * np.sum(wg * f(r) * 2 * np.pi * r)
+    return total
+
+
+def test_kernel_integrates_to_one_radial():
+    # Law: int_0^2h W(r) 2 pi r dr = 1
+    h = 0.013
+    total = radial_integral(lambda r: w_numpy(r, h), h)
     assert abs(total - 1.0) < 1e-12, total
 
 
 def test_kernel_first_moment_of_derivative():
     # Law: int r dW/dr dA = -2 in 2D (integration by parts of int W dA = 1); the PPE's Laplacian rests on it
     h = 0.5
-    g, wg = np.polynomial.legendre.leggauss(8)
-    total = 0.0
-    for a, b in [(0.0, h), (h, 2 * h)]:
-        r = 0.5 * (b - a) * g + 0.5 * (a + b)
-        total += 0.5 * (b - a) * np.sum(wg * r * dwdr_numpy(r, h) * 2 * np.pi * r)
+    total = radial_integral(lambda r: r * dwdr_numpy(r, h), h)
     assert abs(total + 2.0) < 1e-12, total
 
 
