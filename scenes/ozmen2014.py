@@ -88,6 +88,28 @@ def eq22(computed, experiment):
     return abs(computed - experiment) / experiment * 100.0
 
 
+def nearest_crossing(s, h, s0, target):
+    """The shift ds such that the curve h(s) takes the value `target` at s0 + ds, the
+    nearest such s to s0 (linear between samples); None if h never takes it.
+
+    A diagnostic beside eq. 22, not a replacement: most of the paper's 14 points lie on a
+    moving bore front, where h jumps by half its value within a few centimetres (a few
+    hundredths of a second), so a small lag in a front's position reads as a large error.
+    The shift says how far (in x along a profile, in t along a gauge history) this run is
+    from having the measured value: a front that is 0.1 h0 late has a shift of 0.1."""
+    s = np.asarray(s, dtype=float)
+    d = np.asarray(h, dtype=float) - target
+    if len(s) == 0:
+        return None
+    hits = list(s[d == 0.0])
+    k = np.nonzero(d[:-1] * d[1:] < 0.0)[0]
+    hits += list(s[k] + (s[k + 1] - s[k]) * d[k] / (d[k] - d[k + 1]))
+    if not hits:
+        return None
+    hits = np.asarray(hits)
+    return float(hits[np.argmin(np.abs(hits - s0))] - s0)
+
+
 def _finish_panels(fig, axes, xlabel, title, out_dir, fname):
     """Axis labels (h / h0 on the left column), one legend, the title; saved, name returned."""
     from app.plots import save_figure
@@ -257,12 +279,13 @@ class Ozmen2014(Scene):
         for T, xr, hexp, hpap, printed in TABLE1:
             row = {"T": T, "t": self.t_of_T(s, T), "x_over_h0": xr, "h_exp": hexp,
                    "h_paper": hpap, "err_paper": eq22(hpap, hexp), "err_paper_printed": printed,
-                   "h_run": None, "err_run": None}
+                   "h_run": None, "err_run": None, "shift_x_over_h0": None}
             got = self._profile_at(s, profiles, T)
             if got is not None:
                 _, x, h = got
                 hr = float(np.interp(xr * h0, x, h)) / h0
-                row.update(h_run=hr, err_run=eq22(hr, hexp))
+                row.update(h_run=hr, err_run=eq22(hr, hexp),
+                           shift_x_over_h0=nearest_crossing(x / h0, h / h0, xr, hexp))
             t1.append(row)
         t2 = []
         g = run.gauges
@@ -270,10 +293,13 @@ class Ozmen2014(Scene):
             t = self.t_of_T(s, T)
             row = {"gauge": name, "x_over_h0": GAUGE_X_OVER_H0[name], "T": T, "t": t,
                    "h_exp": hexp, "h_paper": hpap, "err_paper": eq22(hpap, hexp),
-                   "err_paper_printed": printed, "h_run": None, "err_run": None}
+                   "err_paper_printed": printed, "h_run": None, "err_run": None,
+                   "shift_T": None}
             if g is not None and name in g and len(g["t"]) and g["t"][-1] >= t - 1e-9:
                 hr = float(np.interp(t, g["t"], g[name])) / h0
-                row.update(h_run=hr, err_run=eq22(hr, hexp))
+                row.update(h_run=hr, err_run=eq22(hr, hexp),
+                           shift_T=nearest_crossing(np.asarray(g["t"]) * math.sqrt(G / h0),
+                                                    np.asarray(g[name]) / h0, T, hexp))
             t2.append(row)
         return t1, t2
 
@@ -412,6 +438,11 @@ class Ozmen2014(Scene):
         def f2(v):
             return "not reached" if v is None else f"{v:.2f}"
 
+        def fshift(h_run, v):
+            if h_run is None:
+                return "not reached"
+            return "never" if v is None else f"{v:+.2f}"
+
         def means(rows):
             done = [r for r in rows if r["h_run"] is not None]
             if not done:
@@ -431,30 +462,35 @@ class Ozmen2014(Scene):
              "The paper's error is recomputed from its tabulated values; the value the paper "
              "prints is in the last column (rows where they differ are the paper's own "
              "arithmetic or garbled digits of the source text).", "",
+             "The last column of each table is a diagnostic, not part of eq. 22: the shift "
+             "(in x/h0 along this run's profile at that T, in T along its gauge history) to "
+             "the nearest place where this run has the measured h; most points lie on a "
+             "moving bore front, where a small lag of the front is a large error in h.", "",
              "## Table 1: free-surface profiles", "",
              "| point | experiment h/h0 | paper's ISPH | this run | error of the paper % "
-             "| error of this run % | printed in the paper % |",
-             "|---|---|---|---|---|---|---|"]
+             "| error of this run % | printed in the paper % | this run has it at x/h0 + |",
+             "|---|---|---|---|---|---|---|---|"]
         for r in t1:
             L.append(f"| T = {r['T']:.2f}, x/h0 = {r['x_over_h0']:.2f} | {r['h_exp']:.3f} | "
                      f"{r['h_paper']:.3f} | {f3(r['h_run'])} | {r['err_paper']:.2f} | "
-                     f"{f2(r['err_run'])} | {r['err_paper_printed']:.2f} |")
+                     f"{f2(r['err_run'])} | {r['err_paper_printed']:.2f} | "
+                     f"{fshift(r['h_run'], r['shift_x_over_h0'])} |")
         mp, mr, n = means(t1)
         L.append(f"| **mean** ({n} of {len(t1)} points reached) | | | | {f2(mp)} | {f2(mr)} | "
-                 f"{PAPER_MEANS['table1']:.2f} (all 8) |")
+                 f"{PAPER_MEANS['table1']:.2f} (all 8) | |")
         L += ["", "![profiles](profiles.png)", "",
               "## Table 2: gauges", "",
               "| point | experiment h/h0 | paper's ISPH | this run | error of the paper % "
-              "| error of this run % | printed in the paper % |",
-              "|---|---|---|---|---|---|---|"]
+              "| error of this run % | printed in the paper % | this run has it at T + |",
+              "|---|---|---|---|---|---|---|---|"]
         for r in t2:
             L.append(f"| {r['gauge']} (x/h0 = {r['x_over_h0']:g}), T = {r['T']:.2f} | "
                      f"{r['h_exp']:.3f} | {r['h_paper']:.3f} | {f3(r['h_run'])} | "
                      f"{r['err_paper']:.2f} | {f2(r['err_run'])} | "
-                     f"{r['err_paper_printed']:.2f} |")
+                     f"{r['err_paper_printed']:.2f} | {fshift(r['h_run'], r['shift_T'])} |")
         mp, mr, n = means(t2)
         L.append(f"| **mean** ({n} of {len(t2)} points reached) | | | | {f2(mp)} | {f2(mr)} | "
-                 f"{PAPER_MEANS['table2']:.2f} (all 6) |")
+                 f"{PAPER_MEANS['table2']:.2f} (all 6) | |")
         L += ["", "![gauges](gauges.png)", "", "## Pressure field", ""]
         if pressure_note:
             L.append(pressure_note + ".")

@@ -206,11 +206,28 @@ def test_tables_and_report_on_a_synthetic_run(scene, tmp_path):
         assert os.path.getsize(os.path.join(d, f)) > 1000
     md = open(os.path.join(d, "report.md")).read()
     assert "## Table 1" in md and "## Table 2" in md and "not reached" not in md
-    assert "| T = 29.69, x/h0 = 3.49 | 0.610 | 0.541 | 0.671 | 11.31 | 10.00 |" in md
+    assert "| T = 29.69, x/h0 = 3.49 | 0.610 | 0.541 | 0.671 | 11.31 | 10.00 | 11.31 | never |" in md
+    # a flat 10 % high profile never takes the measured value: no shift
+    assert all(r["shift_x_over_h0"] is None for r in m["table1"])
+    assert all(r["shift_T"] is None for r in m["table2"])
     assert "| P4 (x/h0 = 6), T = 23.11 | 0.819 | 0.729 | 0.737 | 10.99 | 10.00 |" in md
     assert "| **mean** (8 of 8 points reached) | | | | 9.45 | 10.00 |" in md
     assert "| **mean** (6 of 6 points reached) | | | | 11.78 | 10.00 |" in md
     assert "t = 4.750 s" in md                            # the snapshot nearest 4.74 s
+
+
+def test_nearest_crossing_measures_a_late_front():
+    """The shift to the nearest place where a curve takes a value (linear between samples)."""
+    from scenes.ozmen2014 import nearest_crossing
+    x = np.linspace(0.0, 10.0, 101)
+    front = np.where(x < 3.7, 0.45, 0.75)            # a bore 0.21 behind x = 3.49, 0.1 wide
+    assert nearest_crossing(x, front, 3.49, 0.61) == pytest.approx(3.6 + 0.1 * 16 / 30 - 3.49)
+    assert nearest_crossing(x, front, 3.49, 0.9) is None          # never that high
+    assert nearest_crossing(x, 0.1 * x, 5.0, 0.5) == pytest.approx(0.0, abs=1e-12)
+    wave = np.sin(x)                                 # many crossings: the nearest one counts
+    assert nearest_crossing(x, wave, 6.0, 0.0) == pytest.approx(2 * np.pi - 6.0, abs=2e-3)
+    assert nearest_crossing(x, wave, 4.0, 0.0) == pytest.approx(np.pi - 4.0, abs=2e-3)
+    assert nearest_crossing([], [], 0.0, 1.0) is None
 
 
 # ---------------------------------------------------------------- a coarse run
