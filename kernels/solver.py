@@ -53,6 +53,10 @@ class SolverError(RuntimeError):
 class SolverParams:
     rho0: float = 1000.0          # kg/m^3
     nu: float = 1.0e-6            # kinematic viscosity, m^2/s
+    # sub-particle-scale turbulence (Lo & Shao 2002; Gotoh, Shibahara & Sakai 2001):
+    # "none" (paper) or "smagorinsky": nu_t = (Cs l0)^2 |S| added to nu, particle by particle
+    turbulence: str = "none"
+    smagorinsky_cs: float = 0.12  # Cs (Lo & Shao 2002 use 0.12)
     g: float = 9.81               # m/s^2, acting along -y
     h_over_dx: float = 1.2        # h = 1.2 l0 (paper)
     beta: float = 0.97            # free surface where rho* < beta rho0
@@ -134,6 +138,9 @@ class ISPHSolver:
         self.mass = scalar(fp, self.mass_val)
         self.rho0 = scalar(fp, prm.rho0)
         self.nu = scalar(fp, prm.nu)
+        self.smag_l2 = scalar(fp, (prm.smagorinsky_cs * ps.dx) ** 2)   # (Cs l0)^2
+        self.nu_eff = ti.field(fp, shape=n)      # nu + nu_t of each fluid particle
+        self.max_nu_t = ti.field(fp, shape=())
         self.gravity = scalar(fp, prm.g)
         self.beta = scalar(fp, prm.beta)
         self.fs_divr = scalar(fp, prm.fs_position_divergence or 0.0)
@@ -220,6 +227,7 @@ class ISPHSolver:
         self.step_count = 0
         self.last_accel = prm.g
         self.last_vmax = None        # largest fluid speed, from the last corrector
+        self.last_nu_t = 0.0         # largest eddy viscosity of the last step (turbulence on)
         self.removed_total = 0
         self.load(ps)
 
@@ -261,7 +269,8 @@ class ISPHSolver:
                     alive=self.alive.to_numpy(), t=np.float64(self.t),
                     step_count=np.int64(self.step_count), last_accel=np.float64(self.last_accel),
                     last_vmax=np.float64(np.nan if self.last_vmax is None else self.last_vmax),
-                    removed_total=np.int64(self.removed_total), n=np.int64(self.N))
+                    removed_total=np.int64(self.removed_total), n=np.int64(self.N),
+                    last_nu_t=np.float64(self.last_nu_t))
 
     def restore(self, ck: dict):
         """Load a checkpoint() of a solver built from the same particle set."""
@@ -274,6 +283,7 @@ class ISPHSolver:
         self.t = float(ck["t"])
         self.step_count = int(ck["step_count"])
         self.last_accel = float(ck["last_accel"])
+        self.last_nu_t = float(ck.get("last_nu_t", 0.0))   # older checkpoints: turbulence off
         lv = float(ck["last_vmax"])
         self.last_vmax = None if math.isnan(lv) else lv
         self.removed_total = int(ck["removed_total"])
@@ -386,8 +396,40 @@ class ISPHSolver:
         return r
 
     @ti.kernel
-    def _predictor(self, dt: ti.f64):
-        """u* = u_t + (g + nu lap u) dt, r* = r_t + u* dt (eqs. 11-12); Shao & Lo viscosity."""
+    def _eddy_viscosity(self):
+        """Smagorinsky sub-particle-scale viscosity nu_t = (Cs l0)^2 |S|, |S| = sqrt(2 S:S),
+        S = (grad u + grad u^T)/2 (Lo & Shao 2002, eq. 9; Gotoh et al. 2001).  grad u_i =
+        sum_j V_j (u_j - u_i) (x) grad_i W_ij, walls and dummies at rest (the no-slip the
+        laminar term assumes); the sum is not renormalised, so a particle at the free surface
+        with a missing half of its support sees a smaller gradient (no spurious eddy
+        viscosity from truncation)."""
+        h, m, l2, nu = self.h[None], self.mass[None], self.smag_l2[None], self.nu[None]
+        for i in range(self.N):
+            self.nu_eff[i] = nu
+            if self.alive[i] == 1 and self.kind[i] == FLUID:
+                gu = ti.Matrix([[0.0, 0.0], [0.0, 0.0]])      # gu[a, b] = d u_a / d x_b
+                for k in range(self.nbr_count[i]):
+                    j = self.nbr[i, k]
+                    rij = self.x[i] - self.x[j]
+                    r = rij.norm()
+                    if r < 2.0 * h and r > 0.0:
+                        vj = ti.Vector([0.0, 0.0])
+                        if self.kind[j] == FLUID:
+                            vj = self.v[j]
+                        gradw = dwdr_cubic(r, h) * rij / r
+                        gu += (m / self.rho_of(j, self.rho)) * (vj - self.v[i]).outer_product(gradw)
+                sxy = 0.5 * (gu[0, 1] + gu[1, 0])
+                s_norm = ti.sqrt(2.0 * (gu[0, 0] ** 2 + gu[1, 1] ** 2 + 2.0 * sxy ** 2))
+                nu_t = l2 * s_norm
+                self.nu_eff[i] = nu + nu_t
+                ti.atomic_max(self.max_nu_t[None], nu_t)
+
+    @ti.kernel
+    def _predictor(self, dt: ti.f64, turbulent: ti.i32):
+        """u* = u_t + (g + nu lap u) dt, r* = r_t + u* dt (eqs. 11-12); Shao & Lo viscosity
+        4 m_j (mu_i + mu_j) / (rho_i + rho_j)^2 (r.grad W)/(r^2 + eta^2) u_ij with mu = rho nu.
+        With turbulence, nu_i = nu + nu_t,i of _eddy_viscosity: the pair takes
+        (nu_i + nu_j)/2, a wall or dummy neighbour the fluid particle's own nu_i."""
         h, m, nu, eta2 = self.h[None], self.mass[None], self.nu[None], self.eta2[None]
         g = ti.Vector([0.0, -self.gravity[None]])
         for i in range(self.N):
@@ -399,8 +441,12 @@ class ISPHSolver:
                     r = rij.norm()
                     if r < 2.0 * h and r > 0.0:
                         rhoi, rhoj = self.rho[i], self.rho_of(j, self.rho)
-                        # 4 m_j (mu_i + mu_j) / (rho_i + rho_j)^2 with mu = rho nu
-                        f = 4.0 * m * nu * (r * dwdr_cubic(r, h)) / ((rhoi + rhoj) * (r * r + eta2))
+                        nu_ij = nu
+                        if turbulent == 1:
+                            nu_ij = self.nu_eff[i]
+                            if self.kind[j] == FLUID:
+                                nu_ij = 0.5 * (self.nu_eff[i] + self.nu_eff[j])
+                        f = 4.0 * m * nu_ij * (r * dwdr_cubic(r, h)) / ((rhoi + rhoj) * (r * r + eta2))
                         vj = ti.Vector([0.0, 0.0])    # no slip: walls are at rest
                         if self.kind[j] == FLUID:
                             vj = self.v[j]
@@ -930,15 +976,16 @@ class ISPHSolver:
 
     def stable_dt(self) -> float:
         """Eq. 20 with a force criterion, a free-surface criterion and a largest step:
-        min(courant l0/V_max, viscous_coef l0^2/nu, force_coef sqrt(h/|a|max),
+        min(courant l0/V_max, viscous_coef l0^2/(nu + nu_t,max), force_coef sqrt(h/|a|max),
         surface_coef sqrt(l0/g), dt_max)."""
         prm = self.params
         vmax = self._largest_speed()
         cands = [prm.dt_max]
         if vmax > 0:
             cands.append(prm.courant * self.dx / vmax)
-        if prm.nu > 0:
-            cands.append(prm.viscous_coef * self.dx ** 2 / prm.nu)
+        nu = prm.nu + self.last_nu_t     # with turbulence: the last step's largest nu + nu_t
+        if nu > 0:
+            cands.append(prm.viscous_coef * self.dx ** 2 / nu)
         if self.last_accel > 0:
             cands.append(prm.force_coef * math.sqrt(self.h_val / self.last_accel))
         if prm.surface_coef > 0 and prm.g > 0:
@@ -961,8 +1008,9 @@ class ISPHSolver:
         cands = [math.inf]
         if vmax > 0:
             cands.append(self.COURANT_LIMIT * self.dx / vmax)
-        if prm.nu > 0:
-            cands.append(0.5 * self.dx ** 2 / prm.nu)
+        nu = prm.nu + self.last_nu_t
+        if nu > 0:
+            cands.append(0.5 * self.dx ** 2 / nu)
         if self.last_accel > 0:
             cands.append(prm.force_coef * math.sqrt(self.h_val / self.last_accel))
         return min(cands)
@@ -1001,7 +1049,12 @@ class ISPHSolver:
         self._summation_density(self.x, self.rho)
         self.max_acc[None] = 0.0
         self.max_disp[None] = 0.0
-        self._predictor(dt)
+        turbulent = 1 if prm.turbulence == "smagorinsky" else 0
+        if turbulent:
+            self.max_nu_t[None] = 0.0
+            self._eddy_viscosity()
+            self.last_nu_t = float(self.max_nu_t[None])
+        self._predictor(dt, turbulent)
         ti.sync(); t2 = time.perf_counter(); tm["predictor"] = t2 - t1
 
         rebuilds = 0

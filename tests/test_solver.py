@@ -318,3 +318,68 @@ def test_particle_shifting_laws(ti_debug):
         gc = (s["dx"] ** 2 * dwdr_numpy(r[m], h)[:, None] / r[m, None] * rij[m]).sum(0)
         n = -gc / np.linalg.norm(gc)
         assert abs(sh[i] @ n) <= 1e-9 * max(np.linalg.norm(sh[i]), 1e-30) + 1e-15
+
+
+@pytest.mark.parametrize("flow", ["shear", "strain", "rotation"])
+def test_smagorinsky_eddy_viscosity_of_linear_flows(ti_debug, flow):
+    # nu_t = (Cs l0)^2 |S|, |S| = sqrt(2 S:S) (Lo & Shao 2002): for u = (g y, 0) |S| = g,
+    # for u = (g x, -g y) |S| = 2 g, for a rigid rotation u = (-g y, g x) S = 0.  Checked on
+    # fluid particles whose whole support is fluid on the lattice (the SPH gradient there is
+    # exact to the lattice's summation error, < 1 %).
+    from kernels.solver import ISPHSolver, SolverParams
+    from scenes.hydrostatic import Hydrostatic
+    sc = Hydrostatic()
+    s = sc.resolve({"dx": 0.04})
+    ps = sc.create_particles(s)
+    g = 3.0
+    x, y = ps.x[:, 0], ps.x[:, 1]
+    f = ps.kind == 0
+    u = {"shear": np.c_[g * y, 0 * y], "strain": np.c_[g * x, -g * y],
+         "rotation": np.c_[-g * y, g * x]}[flow]
+    ps.v = np.where(f[:, None], u, 0.0)
+    cs, nu = 0.12, 1e-6
+    solver = ISPHSolver(ps, SolverParams(turbulence="smagorinsky", smagorinsky_cs=cs, nu=nu))
+    solver.build_neighbours(solver.x)
+    solver._summation_density(solver.x, solver.rho)
+    solver.max_nu_t[None] = 0.0
+    solver._eddy_viscosity()
+    nu_t = solver.nu_eff.to_numpy() - nu
+    h = s["h_over_dx"] * s["dx"]
+    fluid_x = ps.x[f]
+    others = ps.x[~f]
+    top = fluid_x[:, 1].max()
+    d_other = np.min(np.linalg.norm(fluid_x[:, None, :] - others[None, :, :], axis=2), axis=1)
+    inner = (d_other > 2 * h + 1e-9) & (fluid_x[:, 1] < top - 2 * h - 1e-9)
+    assert inner.sum() >= 20
+    expect = {"shear": g, "strain": 2 * g, "rotation": 0.0}[flow] * (cs * s["dx"]) ** 2
+    got = nu_t[f][inner]
+    if expect > 0:
+        assert np.allclose(got, expect, rtol=0.01), (got.min(), got.max(), expect)
+    else:
+        assert np.abs(got).max() < 1e-3 * g * (cs * s["dx"]) ** 2
+    assert np.all(nu_t[~f] == 0.0)                       # walls and dummies carry nu only
+    assert solver.max_nu_t[None] >= got.max() * (1 - 1e-12)
+
+
+def test_smagorinsky_off_is_the_laminar_step(ti_debug):
+    # turbulence "none" and "smagorinsky" with Cs = 0 take the same steps (nu_t = 0); with
+    # Cs > 0 a stirred tank loses more kinetic energy (an eddy viscosity only dissipates)
+    from kernels.solver import ISPHSolver, SolverParams
+    from scenes.hydrostatic import Hydrostatic
+    sc = Hydrostatic()
+    s = sc.resolve({"dx": 0.04})
+    out, ke = [], []
+    for prm in (SolverParams(nu=1e-4), SolverParams(nu=1e-4, turbulence="smagorinsky",
+                                                     smagorinsky_cs=0.0),
+                SolverParams(nu=1e-4, turbulence="smagorinsky", smagorinsky_cs=0.5)):
+        ps = sc.create_particles(s)
+        f = ps.kind == 0
+        x, y = ps.x[:, 0], ps.x[:, 1]
+        ps.v = np.where(f[:, None], 0.2 * np.c_[np.sin(12 * y), np.cos(9 * x)], 0.0)
+        solver = ISPHSolver(ps, prm)
+        for _ in range(5):
+            info = solver.step(0.002)
+        out.append(solver.state()["v"])
+        ke.append(info.kinetic_energy)
+    assert np.abs(out[0] - out[1]).max() < 1e-12
+    assert ke[2] < ke[0]
