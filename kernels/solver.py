@@ -45,6 +45,29 @@ def lattice_density(rho0, dx, h):
     return float(rho0 * dx * dx * w_numpy(r, h).sum())
 
 
+def wall_shear_factor(h_over_dx, dx, eta_over_h=0.1):
+    """K [1/m] of the no-slip wall term: a uniform stream U over a straight wall of the scenes'
+    lattice (wall row, dummy rows dx apart behind it, fluid rows from dx in front; the physical
+    wall midway between the wall row and the first fluid row) feels, summed over the fluid
+    rows, a shear stress tau = rho nu U K from the Shao & Lo term of _predictor.  A wall
+    function that wants tau = rho u*^2 sets nu_wall = u*^2 / (U K)."""
+    from .sph_kernel import dwdr_numpy
+    h = h_over_dx * dx
+    eta2 = (eta_over_h * h) ** 2
+    n = int(math.ceil(2.0 * h / dx)) + 1
+    k = 0.0
+    for row in range(1, n + 1):            # fluid row at y = row dx above the wall row
+        for wrow in range(0, n + 1):       # wall row (0) and dummy rows at -wrow dx
+            dy = (row + wrow) * dx
+            xs = dx * np.arange(-n, n + 1)
+            r = np.hypot(xs, dy)
+            m = r < 2.0 * h
+            # a particle's acceleration 4 m nu / (2 rho) |r W'| / (r^2 + eta^2) U with
+            # m = rho dx^2; per unit wall length one particle of mass rho dx^2 per row per dx
+            k += 2.0 * dx ** 3 * np.sum(np.abs(r[m] * dwdr_numpy(r[m], h)) / (r[m] ** 2 + eta2))
+    return float(k)
+
+
 class SolverError(RuntimeError):
     """The step cannot go on (capacity overflow, NaN, escaped particles)."""
 
@@ -57,6 +80,11 @@ class SolverParams:
     # "none" (paper) or "smagorinsky": nu_t = (Cs l0)^2 |S| added to nu, particle by particle
     turbulence: str = "none"
     smagorinsky_cs: float = 0.12  # Cs (Lo & Shao 2002 use 0.12)
+    # wall shear: "no_slip" (paper: the laminar term against walls at rest) or "log_law": the
+    # fluid-wall pairs take the viscosity that makes the turbulent wall shear of the log law
+    # (a wall function, Launder & Spalding 1974; in SPH Violeau & Issa 2007)
+    wall_shear: str = "no_slip"
+    wall_roughness: float = 0.0   # ks [m] of the log law; 0: hydraulically smooth
     g: float = 9.81               # m/s^2, acting along -y
     h_over_dx: float = 1.2        # h = 1.2 l0 (paper)
     beta: float = 0.97            # free surface where rho* < beta rho0
@@ -141,6 +169,10 @@ class ISPHSolver:
         self.smag_l2 = scalar(fp, (prm.smagorinsky_cs * ps.dx) ** 2)   # (Cs l0)^2
         self.nu_eff = ti.field(fp, shape=n)      # nu + nu_t of each fluid particle
         self.max_nu_t = ti.field(fp, shape=())
+        self.nu_wall = ti.field(fp, shape=n)     # the fluid-wall pair viscosity (log_law)
+        self.roughness = scalar(fp, prm.wall_roughness)
+        self.wall_k_val = wall_shear_factor(prm.h_over_dx, ps.dx)
+        self.wall_k = scalar(fp, self.wall_k_val)
         self.gravity = scalar(fp, prm.g)
         self.beta = scalar(fp, prm.beta)
         self.fs_divr = scalar(fp, prm.fs_position_divergence or 0.0)
@@ -227,7 +259,7 @@ class ISPHSolver:
         self.step_count = 0
         self.last_accel = prm.g
         self.last_vmax = None        # largest fluid speed, from the last corrector
-        self.last_nu_t = 0.0         # largest eddy viscosity of the last step (turbulence on)
+        self.last_nu_t = 0.0         # largest nu_t or nu_wall - nu of the last step (0: laminar)
         self.removed_total = 0
         self.load(ps)
 
@@ -425,11 +457,54 @@ class ISPHSolver:
                 ti.atomic_max(self.max_nu_t[None], nu_t)
 
     @ti.kernel
-    def _predictor(self, dt: ti.f64, turbulent: ti.i32):
+    def _wall_function(self, turbulent: ti.i32):
+        """The log-law wall shear (Launder & Spalding 1974) for fluid-wall pairs: y = the
+        distance to the nearest wall particle less dx/2 (the physical wall lies midway),
+        u_t = the speed along the wall; u* from u_t/u* = ln(E y u*/nu)/kappa (smooth, kappa
+        0.41, E 8.4, i.e. B = 5.2) or ln(30 y/ks)/kappa (rough), the laminar u* = sqrt(nu u_t/y)
+        where y+ < 11; then nu_wall = u*^2/(u_t K) (wall_shear_factor), at least the particle's
+        own viscosity.  The no-slip term with nu_wall gives the wall the log law's shear."""
+        h, nu, dx = self.h[None], self.nu[None], self.dx_f[None]
+        ks, kw = self.roughness[None], self.wall_k[None]
+        kappa, E = 0.41, 8.4
+        for i in range(self.N):
+            nu_i = nu
+            if turbulent == 1:
+                nu_i = self.nu_eff[i]
+            self.nu_wall[i] = nu_i
+            if self.alive[i] == 1 and self.kind[i] == FLUID:
+                dmin = 1e30
+                jw = -1
+                for k in range(self.nbr_count[i]):
+                    j = self.nbr[i, k]
+                    if self.kind[j] == WALL:
+                        d = (self.x[i] - self.x[j]).norm()
+                        if d < dmin:
+                            dmin, jw = d, j
+                if jw >= 0 and dmin < 2.0 * h:
+                    nrm = (self.x[i] - self.x[jw]) / dmin
+                    vt = self.v[i] - self.v[i].dot(nrm) * nrm
+                    ut = vt.norm()
+                    y = ti.max(dmin - 0.5 * dx, 0.5 * dx)
+                    if ut > 1e-12:
+                        us = ti.sqrt(nu * ut / y)                  # laminar sublayer
+                        if y * us / nu > 11.06:
+                            if ks > 0.0:
+                                us = kappa * ut / ti.max(ti.log(30.0 * y / ks), 1.0)
+                            else:
+                                us = 0.05 * ut
+                                for _ in range(30):               # fixed point, converges fast
+                                    us = kappa * ut / ti.log(ti.max(E * y * us / nu, 2.72))
+                        self.nu_wall[i] = ti.max(nu_i, us * us / (ut * kw))
+                        ti.atomic_max(self.max_nu_t[None], self.nu_wall[i] - nu)
+
+    @ti.kernel
+    def _predictor(self, dt: ti.f64, turbulent: ti.i32, log_wall: ti.i32):
         """u* = u_t + (g + nu lap u) dt, r* = r_t + u* dt (eqs. 11-12); Shao & Lo viscosity
         4 m_j (mu_i + mu_j) / (rho_i + rho_j)^2 (r.grad W)/(r^2 + eta^2) u_ij with mu = rho nu.
         With turbulence, nu_i = nu + nu_t,i of _eddy_viscosity: the pair takes
-        (nu_i + nu_j)/2, a wall or dummy neighbour the fluid particle's own nu_i."""
+        (nu_i + nu_j)/2, a wall or dummy neighbour the fluid particle's own nu_i; with the
+        log-law wall shear a wall or dummy neighbour takes nu_wall,i of _wall_function."""
         h, m, nu, eta2 = self.h[None], self.mass[None], self.nu[None], self.eta2[None]
         g = ti.Vector([0.0, -self.gravity[None]])
         for i in range(self.N):
@@ -446,6 +521,8 @@ class ISPHSolver:
                             nu_ij = self.nu_eff[i]
                             if self.kind[j] == FLUID:
                                 nu_ij = 0.5 * (self.nu_eff[i] + self.nu_eff[j])
+                        if log_wall == 1 and self.kind[j] != FLUID:
+                            nu_ij = self.nu_wall[i]
                         f = 4.0 * m * nu_ij * (r * dwdr_cubic(r, h)) / ((rhoi + rhoj) * (r * r + eta2))
                         vj = ti.Vector([0.0, 0.0])    # no slip: walls are at rest
                         if self.kind[j] == FLUID:
@@ -1050,11 +1127,15 @@ class ISPHSolver:
         self.max_acc[None] = 0.0
         self.max_disp[None] = 0.0
         turbulent = 1 if prm.turbulence == "smagorinsky" else 0
-        if turbulent:
+        log_wall = 1 if prm.wall_shear == "log_law" else 0
+        if turbulent or log_wall:
             self.max_nu_t[None] = 0.0
-            self._eddy_viscosity()
+            if turbulent:
+                self._eddy_viscosity()
+            if log_wall:
+                self._wall_function(turbulent)
             self.last_nu_t = float(self.max_nu_t[None])
-        self._predictor(dt, turbulent)
+        self._predictor(dt, turbulent, log_wall)
         ti.sync(); t2 = time.perf_counter(); tm["predictor"] = t2 - t1
 
         rebuilds = 0

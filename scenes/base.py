@@ -137,6 +137,11 @@ ENGINE_SETTINGS = {
                        choices=["none", "smagorinsky"]),
     "smagorinsky_cs": Spec("float", "Smagorinsky constant Cs of turbulence: smagorinsky",
                            min=0.0, max=1.0),
+    "wall_shear": Spec("str", "shear at walls: no_slip (the paper: the laminar viscosity "
+                       "against walls at rest) or log_law (a wall function: the turbulent "
+                       "shear of the law of the wall)", choices=["no_slip", "log_law"]),
+    "wall_roughness": Spec("float", "equivalent sand roughness ks [m] of wall_shear: log_law; "
+                           "0: hydraulically smooth", min=0.0, max=0.1),
     "t_end": Spec("float", "simulated time [s]", min=0.0, max=1e4, exclusive_min=True),
     "output_interval": Spec("float", "simulated time between snapshots [s]", min=0.0,
                             max=1e4, exclusive_min=True),
@@ -167,7 +172,7 @@ ENGINE_DEFAULTS = {
     "dt_max": 0.002, "surface_coef": 0.02, "cg_tol": 1e-4, "cg_max_iter": 2000, "beta": 0.97,
     "fs_position_divergence": None, "density_relaxation": 1.0, "pressure_gradient": "hybrid",
     "position_update": "trapezoid", "nu": 1.0e-6,
-    "turbulence": "none", "smagorinsky_cs": 0.12, "t_end": 1.0, "output_interval": 0.1,
+    "turbulence": "none", "smagorinsky_cs": 0.12, "wall_shear": "no_slip", "wall_roughness": 0.0, "t_end": 1.0, "output_interval": 0.1,
     "gauge_interval": 0.01, "log_every": 1, "precision": "f64", "n_dummy": 2,
     "max_neighbours": 64, "wall_contact": 0.75, "cg_preconditioner": "jacobi",
     "shifting": 0.0, "checkpoint_wall_s": 300.0, "fixed_dt_check": "cut", "checkpoint_interval": None,
@@ -176,7 +181,7 @@ ENGINE_DEFAULTS = {
 # the SolverParams fields the engine settings map to
 SOLVER_KEYS = ["h_over_dx", "dt", "courant", "viscous_coef", "dt_max", "surface_coef", "cg_tol", "cg_max_iter",
                "beta", "fs_position_divergence", "density_relaxation", "pressure_gradient",
-               "position_update", "nu", "turbulence", "smagorinsky_cs", "precision", "max_neighbours", "wall_contact",
+               "position_update", "nu", "turbulence", "smagorinsky_cs", "wall_shear", "wall_roughness", "precision", "max_neighbours", "wall_contact",
                "cg_preconditioner", "shifting", "fixed_dt_check"]
 
 

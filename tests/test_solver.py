@@ -383,3 +383,68 @@ def test_smagorinsky_off_is_the_laminar_step(ti_debug):
         ke.append(info.kinetic_energy)
     assert np.abs(out[0] - out[1]).max() < 1e-12
     assert ke[2] < ke[0]
+
+
+def _stream_over_bed(ti_debug, prm_kw, U=1.0, dx=0.04):
+    """A uniform stream U along the bed of the hydrostatic tank: the shear stress [Pa] the
+    walls put on the fluid over the middle of the bed (from one predictor step, gravity
+    removed: a uniform stream has no fluid-fluid shear), and the solver."""
+    from kernels.solver import ISPHSolver, SolverParams
+    from scenes.hydrostatic import Hydrostatic
+    sc = Hydrostatic()
+    s = sc.resolve({"dx": dx})
+    ps = sc.create_particles(s)
+    f = ps.kind == 0
+    ps.v = np.where(f[:, None], [U, 0.0], 0.0)
+    solver = ISPHSolver(ps, SolverParams(g=0.0, **prm_kw))
+    solver.build_neighbours(solver.x)
+    solver._summation_density(solver.x, solver.rho)
+    solver.max_acc[None] = 0.0
+    solver.max_disp[None] = 0.0
+    turbulent = 1 if solver.params.turbulence == "smagorinsky" else 0
+    log_wall = 1 if solver.params.wall_shear == "log_law" else 0
+    if log_wall:
+        solver._wall_function(turbulent)
+    dt = 1e-4
+    solver._predictor(dt, turbulent, log_wall)
+    ax = (solver.vs.to_numpy()[:, 0] - ps.v[:, 0]) / dt
+    x = ps.x[:, 0]
+    fx = ps.x[f, 0]
+    h = s["h_over_dx"] * dx
+    lo, hi = fx.min() + 3 * h, fx.max() - 3 * h           # away from the side walls
+    mid = f & (x > lo) & (x < hi)
+    mass = 1000.0 * dx * dx
+    columns = len(np.unique(np.round(x[mid] / dx, 6)))   # one per dx of bed
+    tau = -np.sum(mass * ax[mid]) / (columns * dx)
+    return tau, solver, dx
+
+
+def test_wall_shear_factor_is_the_no_slip_shear(ti_debug):
+    # no slip: tau = rho nu U K exactly on the lattice (K of wall_shear_factor), up to the
+    # summation density's departure from rho0 in the first rows (< 1 %)
+    nu, U = 1e-3, 1.0
+    tau, solver, dx = _stream_over_bed(ti_debug, dict(nu=nu), U=U)
+    assert tau > 0
+    assert abs(tau / (1000.0 * nu * U * solver.wall_k_val) - 1.0) < 0.02
+
+
+@pytest.mark.parametrize("ks", [0.0, 0.002])
+def test_log_law_wall_shear(ti_debug, ks):
+    # wall function: the bed's shear is rho u*^2 with u* of the law of the wall at the first
+    # row (y = dx/2): U/u* = ln(E y u*/nu)/kappa smooth, ln(30 y/ks)/kappa rough; the rows
+    # behind it see a slightly smaller u*, so the total is a few % below
+    nu, U, kappa, E = 1e-6, 1.0, 0.41, 8.4
+    tau, solver, dx = _stream_over_bed(ti_debug, dict(nu=nu, wall_shear="log_law",
+                                                      wall_roughness=ks), U=U)
+    y = 0.5 * dx
+    if ks > 0:
+        us = kappa * U / np.log(30 * y / ks)
+    else:
+        us = 0.05
+        for _ in range(50):
+            us = kappa * U / np.log(E * y * us / nu)
+    expect = 1000.0 * us ** 2
+    assert 0.85 * expect < tau < 1.02 * expect, (tau, expect)
+    # the laminar no-slip shear is 2-3 orders of magnitude smaller
+    tau_lam, _, _ = _stream_over_bed(ti_debug, dict(nu=nu), U=U)
+    assert tau_lam < 0.05 * tau
