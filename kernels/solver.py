@@ -169,7 +169,9 @@ class ISPHSolver:
         self.smag_l2 = scalar(fp, (prm.smagorinsky_cs * ps.dx) ** 2)   # (Cs l0)^2
         self.nu_eff = ti.field(fp, shape=n)      # nu + nu_t of each fluid particle
         self.max_nu_t = ti.field(fp, shape=())
+        self.max_nu_wall = ti.field(fp, shape=())
         self.nu_wall = ti.field(fp, shape=n)     # the fluid-wall pair viscosity (log_law)
+        self.wall_normal = ti.Vector.field(2, fp, shape=n)   # from the nearest wall particle
         self.roughness = scalar(fp, prm.wall_roughness)
         self.wall_k_val = wall_shear_factor(prm.h_over_dx, ps.dx)
         self.wall_k = scalar(fp, self.wall_k_val)
@@ -259,7 +261,8 @@ class ISPHSolver:
         self.step_count = 0
         self.last_accel = prm.g
         self.last_vmax = None        # largest fluid speed, from the last corrector
-        self.last_nu_t = 0.0         # largest nu_t or nu_wall - nu of the last step (0: laminar)
+        self.last_nu_t = 0.0         # largest eddy viscosity nu_t of the last step (0: laminar)
+        self.last_nu_wall = 0.0      # largest fluid-wall pair viscosity nu_wall (log law)
         self.removed_total = 0
         self.load(ps)
 
@@ -302,7 +305,8 @@ class ISPHSolver:
                     step_count=np.int64(self.step_count), last_accel=np.float64(self.last_accel),
                     last_vmax=np.float64(np.nan if self.last_vmax is None else self.last_vmax),
                     removed_total=np.int64(self.removed_total), n=np.int64(self.N),
-                    last_nu_t=np.float64(self.last_nu_t))
+                    last_nu_t=np.float64(self.last_nu_t),
+                    last_nu_wall=np.float64(self.last_nu_wall))
 
     def restore(self, ck: dict):
         """Load a checkpoint() of a solver built from the same particle set."""
@@ -315,7 +319,8 @@ class ISPHSolver:
         self.t = float(ck["t"])
         self.step_count = int(ck["step_count"])
         self.last_accel = float(ck["last_accel"])
-        self.last_nu_t = float(ck.get("last_nu_t", 0.0))   # older checkpoints: turbulence off
+        self.last_nu_t = float(ck.get("last_nu_t", 0.0))   # older checkpoints: laminar
+        self.last_nu_wall = float(ck.get("last_nu_wall", 0.0))
         lv = float(ck["last_vmax"])
         self.last_vmax = None if math.isnan(lv) else lv
         self.removed_total = int(ck["removed_total"])
@@ -472,6 +477,7 @@ class ISPHSolver:
             if turbulent == 1:
                 nu_i = self.nu_eff[i]
             self.nu_wall[i] = nu_i
+            self.wall_normal[i] = ti.Vector([0.0, 0.0])
             if self.alive[i] == 1 and self.kind[i] == FLUID:
                 dmin = 1e30
                 jw = -1
@@ -483,6 +489,7 @@ class ISPHSolver:
                             dmin, jw = d, j
                 if jw >= 0 and dmin < 2.0 * h:
                     nrm = (self.x[i] - self.x[jw]) / dmin
+                    self.wall_normal[i] = nrm
                     vt = self.v[i] - self.v[i].dot(nrm) * nrm
                     ut = vt.norm()
                     y = ti.max(dmin - 0.5 * dx, 0.5 * dx)
@@ -496,7 +503,7 @@ class ISPHSolver:
                                 for _ in range(30):               # fixed point, converges fast
                                     us = kappa * ut / ti.log(ti.max(E * y * us / nu, 2.72))
                         self.nu_wall[i] = ti.max(nu_i, us * us / (ut * kw))
-                        ti.atomic_max(self.max_nu_t[None], self.nu_wall[i] - nu)
+                        ti.atomic_max(self.max_nu_wall[None], self.nu_wall[i])
 
     @ti.kernel
     def _predictor(self, dt: ti.f64, turbulent: ti.i32, log_wall: ti.i32):
@@ -504,7 +511,8 @@ class ISPHSolver:
         4 m_j (mu_i + mu_j) / (rho_i + rho_j)^2 (r.grad W)/(r^2 + eta^2) u_ij with mu = rho nu.
         With turbulence, nu_i = nu + nu_t,i of _eddy_viscosity: the pair takes
         (nu_i + nu_j)/2, a wall or dummy neighbour the fluid particle's own nu_i; with the
-        log-law wall shear a wall or dummy neighbour takes nu_wall,i of _wall_function."""
+        log-law wall shear a wall or dummy neighbour takes nu_wall,i of _wall_function for
+        the velocity along the wall (the normal part keeps nu_i)."""
         h, m, nu, eta2 = self.h[None], self.mass[None], self.nu[None], self.eta2[None]
         g = ti.Vector([0.0, -self.gravity[None]])
         for i in range(self.N):
@@ -521,13 +529,16 @@ class ISPHSolver:
                             nu_ij = self.nu_eff[i]
                             if self.kind[j] == FLUID:
                                 nu_ij = 0.5 * (self.nu_eff[i] + self.nu_eff[j])
-                        if log_wall == 1 and self.kind[j] != FLUID:
-                            nu_ij = self.nu_wall[i]
-                        f = 4.0 * m * nu_ij * (r * dwdr_cubic(r, h)) / ((rhoi + rhoj) * (r * r + eta2))
+                        f1 = 4.0 * m * (r * dwdr_cubic(r, h)) / ((rhoi + rhoj) * (r * r + eta2))
                         vj = ti.Vector([0.0, 0.0])    # no slip: walls are at rest
                         if self.kind[j] == FLUID:
                             vj = self.v[j]
-                        visc += f * (self.v[i] - vj)
+                        visc += f1 * nu_ij * (self.v[i] - vj)
+                        if log_wall == 1 and self.kind[j] != FLUID:
+                            # the wall function's extra shear acts along the wall only
+                            nrm = self.wall_normal[i]
+                            vt = self.v[i] - self.v[i].dot(nrm) * nrm
+                            visc += f1 * (self.nu_wall[i] - nu_ij) * vt
                 a = g + visc
                 ti.atomic_max(self.max_acc[None], a.norm())
                 self.vs[i] = self.v[i] + a * dt
@@ -1063,6 +1074,11 @@ class ISPHSolver:
         nu = prm.nu + self.last_nu_t     # with turbulence: the last step's largest nu + nu_t
         if nu > 0:
             cands.append(prm.viscous_coef * self.dx ** 2 / nu)
+        if self.last_nu_wall > 0:
+            # the log-law wall term acts on fluid-wall pairs only: a decay du/dt = -lambda u
+            # with lambda <= nu_wall K / dx (K dx = 0.92 at h = 1.2 dx), stable for
+            # lambda dt < 2; 0.5 dx^2/nu_wall keeps lambda dt below 0.5
+            cands.append(0.5 * self.dx ** 2 / self.last_nu_wall)
         if self.last_accel > 0:
             cands.append(prm.force_coef * math.sqrt(self.h_val / self.last_accel))
         if prm.surface_coef > 0 and prm.g > 0:
@@ -1088,6 +1104,8 @@ class ISPHSolver:
         nu = prm.nu + self.last_nu_t
         if nu > 0:
             cands.append(0.5 * self.dx ** 2 / nu)
+        if self.last_nu_wall > 0:
+            cands.append(1.0 * self.dx ** 2 / self.last_nu_wall)
         if self.last_accel > 0:
             cands.append(prm.force_coef * math.sqrt(self.h_val / self.last_accel))
         return min(cands)
@@ -1128,13 +1146,14 @@ class ISPHSolver:
         self.max_disp[None] = 0.0
         turbulent = 1 if prm.turbulence == "smagorinsky" else 0
         log_wall = 1 if prm.wall_shear == "log_law" else 0
-        if turbulent or log_wall:
+        if turbulent:
             self.max_nu_t[None] = 0.0
-            if turbulent:
-                self._eddy_viscosity()
-            if log_wall:
-                self._wall_function(turbulent)
+            self._eddy_viscosity()
             self.last_nu_t = float(self.max_nu_t[None])
+        if log_wall:
+            self.max_nu_wall[None] = 0.0
+            self._wall_function(turbulent)
+            self.last_nu_wall = float(self.max_nu_wall[None])
         self._predictor(dt, turbulent, log_wall)
         ti.sync(); t2 = time.perf_counter(); tm["predictor"] = t2 - t1
 

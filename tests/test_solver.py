@@ -385,7 +385,7 @@ def test_smagorinsky_off_is_the_laminar_step(ti_debug):
     assert ke[2] < ke[0]
 
 
-def _stream_over_bed(ti_debug, prm_kw, U=1.0, dx=0.04):
+def _stream_over_bed(ti_debug, prm_kw, U=1.0, dx=0.04, normal=False):
     """A uniform stream U along the bed of the hydrostatic tank: the shear stress [Pa] the
     walls put on the fluid over the middle of the bed (from one predictor step, gravity
     removed: a uniform stream has no fluid-fluid shear), and the solver."""
@@ -395,7 +395,7 @@ def _stream_over_bed(ti_debug, prm_kw, U=1.0, dx=0.04):
     s = sc.resolve({"dx": dx})
     ps = sc.create_particles(s)
     f = ps.kind == 0
-    ps.v = np.where(f[:, None], [U, 0.0], 0.0)
+    ps.v = np.where(f[:, None], [0.0, -U] if normal else [U, 0.0], 0.0)
     solver = ISPHSolver(ps, SolverParams(g=0.0, **prm_kw))
     solver.build_neighbours(solver.x)
     solver._summation_density(solver.x, solver.rho)
@@ -408,6 +408,8 @@ def _stream_over_bed(ti_debug, prm_kw, U=1.0, dx=0.04):
     dt = 1e-4
     solver._predictor(dt, turbulent, log_wall)
     ax = (solver.vs.to_numpy()[:, 0] - ps.v[:, 0]) / dt
+    if normal:                    # the force along -y of a stream into the bed
+        ax = -(solver.vs.to_numpy()[:, 1] - ps.v[:, 1]) / dt
     x = ps.x[:, 0]
     fx = ps.x[f, 0]
     h = s["h_over_dx"] * dx
@@ -448,3 +450,8 @@ def test_log_law_wall_shear(ti_debug, ks):
     # the laminar no-slip shear is 2-3 orders of magnitude smaller
     tau_lam, _, _ = _stream_over_bed(ti_debug, dict(nu=nu), U=U)
     assert tau_lam < 0.05 * tau
+    # a stream into the bed: the wall function adds nothing along the normal
+    n_log, _, _ = _stream_over_bed(ti_debug, dict(nu=nu, wall_shear="log_law",
+                                                  wall_roughness=ks), U=U, normal=True)
+    n_lam, _, _ = _stream_over_bed(ti_debug, dict(nu=nu), U=U, normal=True)
+    assert n_lam > 0 and abs(n_log / n_lam - 1.0) < 1e-9
