@@ -12,6 +12,9 @@ profile_T_extra: []       # extra profile times T = t sqrt(g/h0) besides the pap
 dx: 0.014                 # m, the paper's l0 (332 x 18 = 5,976 fluid particles)
 h_over_dx: 1.2
 beta: 0.97
+# the bed's turbulent shear by the law of the wall (smooth bed), not the laminar no-slip of
+# the paper: the reflected bore came 0.4-0.7 h0 late without it (docs/speed_accuracy.md)
+wall_shear: log_law
 t_end: 9.5                # s (T = 59.5)
 output_interval: 0.25
 gauge_interval: 0.01

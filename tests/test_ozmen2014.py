@@ -33,6 +33,7 @@ def test_defaults(scene):
     assert (s["hump_start"], s["hump_base"], s["hump_height"]) == (1.5, 1.0, 0.075)
     assert (s["dx"], s["h_over_dx"], s["t_end"], s["gauge_interval"]) == (0.014, 1.2, 9.5, 0.01)
     assert s["profile_T_extra"] == []
+    assert (s["wall_shear"], s["wall_roughness"]) == ("log_law", 0.0)   # smooth-bed wall function
     assert scene.channel_end(s) == pytest.approx(4.25)
     assert scene.gravity_scale(s) == 0.25
 
