@@ -126,7 +126,7 @@ def assemble_ppe(sol, dt):
     sol._summation_density(sol.x, sol.rho)
     sol.max_acc[None] = 0.0
     sol.max_disp[None] = 0.0
-    sol._predictor(dt)
+    sol._predictor(dt, 0, 0)    # laminar, no-slip walls
     sol._summation_density(sol.xs, sol.rho_star)
     sol._classify()
     sol._compress_dummies()
