@@ -1128,6 +1128,25 @@ class ISPHSolver:
                 f"'dt', dt=null for the adaptive step, or fixed_dt_check=cut")
         return lim, True
 
+    def predict(self, dt: float):
+        """The predictor with the viscosity the settings ask for (eqs. 11-12): the eddy
+        viscosity and the wall function first where they are on, then u*, r*.  Needs the
+        neighbour list and rho at r_t."""
+        prm = self.params
+        self.max_acc[None] = 0.0
+        self.max_disp[None] = 0.0
+        turbulent = 1 if prm.turbulence == "smagorinsky" else 0
+        log_wall = 1 if prm.wall_shear == "log_law" else 0
+        if turbulent:
+            self.max_nu_t[None] = 0.0
+            self._eddy_viscosity()
+            self.last_nu_t = float(self.max_nu_t[None])
+        if log_wall:
+            self.max_nu_wall[None] = 0.0
+            self._wall_function(turbulent)
+            self.last_nu_wall = float(self.max_nu_wall[None])
+        self._predictor(dt, turbulent, log_wall)
+
     def step(self, dt: float | None = None) -> StepInfo:
         """Advance one step of length dt (default: the fixed dt, else the adaptive one).
         A fixed dt above dt_limit() is cut to it (fixed_dt_check "cut", flagged in
@@ -1142,19 +1161,7 @@ class ISPHSolver:
         ti.sync(); t1 = time.perf_counter(); tm["neighbours"] = t1 - t0
 
         self._summation_density(self.x, self.rho)
-        self.max_acc[None] = 0.0
-        self.max_disp[None] = 0.0
-        turbulent = 1 if prm.turbulence == "smagorinsky" else 0
-        log_wall = 1 if prm.wall_shear == "log_law" else 0
-        if turbulent:
-            self.max_nu_t[None] = 0.0
-            self._eddy_viscosity()
-            self.last_nu_t = float(self.max_nu_t[None])
-        if log_wall:
-            self.max_nu_wall[None] = 0.0
-            self._wall_function(turbulent)
-            self.last_nu_wall = float(self.max_nu_wall[None])
-        self._predictor(dt, turbulent, log_wall)
+        self.predict(dt)
         ti.sync(); t2 = time.perf_counter(); tm["predictor"] = t2 - t1
 
         rebuilds = 0

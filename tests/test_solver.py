@@ -124,9 +124,7 @@ def test_neighbour_overflow_raises(ti_debug):
 def assemble_ppe(sol, dt):
     sol.build_neighbours(sol.x)
     sol._summation_density(sol.x, sol.rho)
-    sol.max_acc[None] = 0.0
-    sol.max_disp[None] = 0.0
-    sol._predictor(dt, 0, 0)    # laminar, no-slip walls
+    sol.predict(dt)
     sol._summation_density(sol.xs, sol.rho_star)
     sol._classify()
     sol._compress_dummies()
@@ -399,14 +397,8 @@ def _stream_over_bed(ti_debug, prm_kw, U=1.0, dx=0.04, normal=False):
     solver = ISPHSolver(ps, SolverParams(g=0.0, **prm_kw))
     solver.build_neighbours(solver.x)
     solver._summation_density(solver.x, solver.rho)
-    solver.max_acc[None] = 0.0
-    solver.max_disp[None] = 0.0
-    turbulent = 1 if solver.params.turbulence == "smagorinsky" else 0
-    log_wall = 1 if solver.params.wall_shear == "log_law" else 0
-    if log_wall:
-        solver._wall_function(turbulent)
     dt = 1e-4
-    solver._predictor(dt, turbulent, log_wall)
+    solver.predict(dt)
     ax = (solver.vs.to_numpy()[:, 0] - ps.v[:, 0]) / dt
     if normal:                    # the force along -y of a stream into the bed
         ax = -(solver.vs.to_numpy()[:, 1] - ps.v[:, 1]) / dt
