@@ -243,7 +243,7 @@ class GuiApp:
 
 
 def cmd_gui(a) -> int:
-    from app.cli import load_config, parse_sets
+    from app.settings import load_config, parse_sets
     from scenes import get_scene
     scene = get_scene(a.scene)
     s = scene.resolve(load_config(a.config), parse_sets(a.set))

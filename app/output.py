@@ -7,6 +7,7 @@ import io
 import json
 import os
 import tempfile
+import threading
 
 import numpy as np
 import yaml
@@ -14,10 +15,25 @@ import yaml
 from scenes.base import read_csv_table
 
 
+_umask_lock = threading.Lock()
+
+
+def current_umask() -> int:
+    """The process's umask (read by setting it and setting it back, under a lock)."""
+    with _umask_lock:
+        m = os.umask(0o022)
+        os.umask(m)
+    return m
+
+
 def atomic_write_bytes(path: str, data: bytes):
+    """Write `data` to `path` through a temporary file and a rename.  The file gets the mode
+    a plain open() would give it (0666 less the umask), not mkstemp's 0600: run folders on a
+    shared disk stay readable by the others who may read them."""
     d = os.path.dirname(os.path.abspath(path))
     fd, tmp = tempfile.mkstemp(dir=d, prefix="." + os.path.basename(path) + ".", suffix=".tmp")
     try:
+        os.fchmod(fd, 0o666 & ~current_umask())
         with os.fdopen(fd, "wb") as f:
             f.write(data)
         os.replace(tmp, path)

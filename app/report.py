@@ -6,6 +6,7 @@ import os
 import sys
 
 from app.output import write_json
+from app.report_context import ReportContext
 from app.runner import INCOMPLETE, RunData
 from scenes import get_scene
 
@@ -25,6 +26,6 @@ def rebuild_report(run_dir: str) -> int:
     summary = json.load(open(path)) if os.path.exists(path) else {}
     summary["metrics"] = metrics
     write_json(path, summary)
-    files = scene.report(s, run, run_dir)
+    files = scene.report(s, run, ReportContext(run_dir))
     print(f"rebuilt {run_dir}: " + ", ".join(["summary.json"] + list(files)))
     return 0

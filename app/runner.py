@@ -13,6 +13,7 @@ import time
 import numpy as np
 
 from app.gauges import surface_elevation
+from app.report_context import ReportContext
 from app.output import CsvStream, read_csv, snapshot_arrays, write_json, write_npz, write_yaml
 from app.simulation import BlowUp, IterationInterval, Simulation, TimeInterval, WallInterval
 from scenes.base import SOLVER_KEYS
@@ -44,6 +45,11 @@ class RunData:
         with open(os.path.join(run_dir, "config.yaml")) as f:
             import yaml
             self.config = yaml.safe_load(f)
+
+    @staticmethod
+    def load_snapshot(path: str) -> dict:
+        """A snapshot file as arrays (see load_snapshot)."""
+        return load_snapshot(path)
 
     def snapshot_files(self):
         d = os.path.join(self.dir, "snapshots")
@@ -473,7 +479,7 @@ class SceneRun:
             except Exception as e:
                 summary["plot_error"] = str(e)
         if self.make_report and not error:
-            scene.report(s, run, out_dir)
+            scene.report(s, run, ReportContext(out_dir))
         if not error:
             os.remove(marker)
         else:

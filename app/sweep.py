@@ -766,7 +766,7 @@ def _brief(scene_name, summary):
 
 # ------------------------------------------------------------------ command line
 def cmd_sweep(a):
-    from app.cli import load_config, parse_sets
+    from app.settings import load_config, parse_sets
     from scenes import get_scene
     scene = get_scene(a.scene)
     if a.scene.endswith(".py"):

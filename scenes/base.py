@@ -4,8 +4,9 @@ A scene is one module with a `Scene` subclass and a YAML file of defaults beside
 (PySPH style): `create_particles(s)` builds the ParticleSet from the resolved settings;
 `gauges(s)` names the x positions of water-level gauges; `bed_elevation(s, x)`;
 `probes(s, state)` returns scalars sampled during a run (e.g. the surge front);
-`metrics(s, run)` compares a finished run with experiments; `report(s, run_dir)` writes
-extra report files.  Scenes import no Taichi.
+`metrics(s, run)` compares a finished run with experiments; `report(s, run, out)` writes
+extra report files through the report context the app hands it.  Scenes import neither
+Taichi nor app/.
 """
 from __future__ import annotations
 
@@ -263,11 +264,13 @@ class Scene:
         return {"t": t, "x": x, "h": h}
 
     def metrics(self, s: dict, run) -> dict:
-        """Validation numbers of a finished run (`run` is app.results.RunData)."""
+        """Validation numbers of a finished run (`run` is app.runner.RunData)."""
         return {}
 
-    def report(self, s: dict, run, out_dir: str) -> list:
-        """Extra report files written into out_dir; returns their names."""
+    def report(self, s: dict, run, out) -> list:
+        """Extra report files written through `out` (the app's report context: out.dir,
+        out.plt, out.save_figure(fig, name), out.write_text(name, text),
+        out.plot_pressure(state, name)); returns their names."""
         return []
 
 

@@ -110,17 +110,15 @@ def nearest_crossing(s, h, s0, target):
     return float(hits[np.argmin(np.abs(hits - s0))] - s0)
 
 
-def _finish_panels(fig, axes, xlabel, title, out_dir, fname):
+def _finish_panels(fig, axes, xlabel, title, out, fname):
     """Axis labels (h / h0 on the left column), one legend, the title; saved, name returned."""
-    from app.plots import save_figure
     for ax in axes[-1]:
         ax.set_xlabel(xlabel)
     for ax in axes[:, 0]:
         ax.set_ylabel("h / h0")
     axes[0, 0].legend(fontsize=8, loc="upper right")
     fig.suptitle(title)
-    save_figure(fig, os.path.join(out_dir, fname))
-    return fname
+    return out.save_figure(fig, fname)
 
 
 class Ozmen2014(Scene):
@@ -321,10 +319,10 @@ class Ozmen2014(Scene):
         return out
 
     # ---------------------------------------------------------------- report
-    def report(self, s, run, out_dir):
-        from app.output import atomic_write_text, read_csv
-        from app.plots import plt, save_figure
-        from app.runner import load_snapshot
+    def report(self, s, run, out):
+        """report.md, profiles.png, gauges.png, pressure_T29.69.png through `out` (the
+        app's report context: out.plt, out.save_figure, out.write_text)."""
+        plt = out.plt
 
         h0 = s["h0"]
         t1, t2 = self.comparison(s, run)
@@ -339,7 +337,7 @@ class Ozmen2014(Scene):
         prof = {}
         path = os.path.join(run.dir, "profiles.csv")
         if os.path.exists(path):
-            d = read_csv(path)
+            d = read_csv_table(path)
             if len(d.get("t", [])):
                 for t in np.unique(d["t"]):
                     m = d["t"] == t
@@ -363,7 +361,7 @@ class Ozmen2014(Scene):
             ax.set_ylim(-0.05, 1.1)
             ax.grid(alpha=0.3)
         files.append(_finish_panels(fig, axes, "x / h0", f"{self.name}: free-surface profiles "
-                                    f"(dx = {s['dx']:g} m)", out_dir, "profiles.png"))
+                                    f"(dx = {s['dx']:g} m)", out, "profiles.png"))
 
         # --- gauges: six panels
         g = run.gauges
@@ -386,7 +384,7 @@ class Ozmen2014(Scene):
             ax.set_ylim(-0.05, 1.1)
             ax.grid(alpha=0.3)
         files.append(_finish_panels(fig, axes, "T = t sqrt(g/h0)", f"{self.name}: gauge "
-                                    f"histories (dx = {s['dx']:g} m)", out_dir, "gauges.png"))
+                                    f"histories (dx = {s['dx']:g} m)", out, "gauges.png"))
 
         # --- pressure field at T = 29.69 (t = 4.74 s)
         t_p = self.t_of_T(s, PRESSURE_T)
@@ -399,7 +397,7 @@ class Ozmen2014(Scene):
                 snap, snap_t = snaps[k], float(ts[k])
         pressure_note = f"t = {t_p:.2f} s (T = {PRESSURE_T}) not reached"
         if snap is not None:
-            st = load_snapshot(snap)
+            st = run.load_snapshot(snap)
             kind, alive = st["kind"], st["alive"] == 1
             fl = (kind == FLUID) & alive
             fig, axes = plt.subplots(2, 1, figsize=(14, 7))
@@ -427,7 +425,7 @@ class Ozmen2014(Scene):
                               f"t = {t_p:.2f} s (vertical scale exaggerated)")
             axes[1].set_title("zoom on the hump")
             fig.tight_layout()
-            save_figure(fig, os.path.join(out_dir, "pressure_T29.69.png"))
+            out.save_figure(fig, "pressure_T29.69.png")
             files.append("pressure_T29.69.png")
             pressure_note = None
 
@@ -498,6 +496,6 @@ class Ozmen2014(Scene):
             L.append(f"Snapshot at t = {snap_t:.3f} s (the paper's figure: t = {t_p:.2f} s, "
                      f"T = {PRESSURE_T}).")
             L += ["", "![pressure](pressure_T29.69.png)"]
-        atomic_write_text(os.path.join(out_dir, "report.md"), "\n".join(L) + "\n")
+        out.write_text("report.md", "\n".join(L) + "\n")
         files.insert(0, "report.md")
         return files

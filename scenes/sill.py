@@ -446,10 +446,10 @@ class Sill(Scene):
         return out
 
     # ---------------------------------------------------------------- report
-    def report(self, s, run, out_dir):
-        from app.plots import plot_pressure, save_figure
-        from app.runner import load_snapshot
-        import matplotlib.pyplot as plt
+    def report(self, s, run, out):
+        """report.md, gauges_depth.png and pressure snapshots through `out` (the app's
+        report context: out.plt, out.save_figure, out.plot_pressure, out.write_text)."""
+        plt = out.plt
 
         files = []
         m = self.metrics(s, run)
@@ -476,7 +476,7 @@ class Sill(Scene):
                 ax.legend(fontsize=8, loc="upper left")
             axes[-1, 0].set_xlabel("t [s]")
             axes[-1, 0].set_xlim(0, t_max)
-            save_figure(fig, os.path.join(out_dir, "gauges_depth.png"))
+            out.save_figure(fig, "gauges_depth.png")
             files.append("gauges_depth.png")
 
         # particles coloured by pressure at a few times
@@ -500,13 +500,12 @@ class Sill(Scene):
             x1 = s["flume_length"] + 0.2
             y1 = max(s["reservoir_depth"], s["sill_height"] + 0.1)
             for k in chosen:
-                st = load_snapshot(snaps[k])
+                st = run.load_snapshot(snaps[k])
                 win = (st["x"][:, 0] >= x0 - 0.2) & (st["x"][:, 0] <= x1)
                 part = {key: val[win] for key, val in st.items() if key != "t"}
                 fn = f"pressure_t{st['t']:05.2f}s.png"
-                plot_pressure(part, os.path.join(out_dir, fn),
-                              title=f"sill: pressure at t = {st['t']:.2f} s",
-                              outlines=[outline], xlim=(x0, x1), ylim=(-0.12, y1))
+                out.plot_pressure(part, fn, title=f"sill: pressure at t = {st['t']:.2f} s",
+                                  outlines=[outline], xlim=(x0, x1), ylim=(-0.12, y1))
                 files.append(fn)
                 pics.append(fn)
                 times.append(st["t"])
@@ -575,7 +574,6 @@ class Sill(Scene):
                 L.append("")
                 L.append(f"![pressure at t = {t:.2f} s]({fn})")
                 L.append("")
-        with open(os.path.join(out_dir, "report.md"), "w") as fh:
-            fh.write("\n".join(L))
+        out.write_text("report.md", "\n".join(L))
         files.insert(0, "report.md")
         return files

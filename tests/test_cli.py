@@ -5,7 +5,8 @@ import sys
 
 import pytest
 
-from app.cli import main, parse_sets
+from app.cli import main
+from app.settings import parse_sets
 from scenes import get_scene, scene_names
 from scenes.base import SettingError
 

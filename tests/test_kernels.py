@@ -60,7 +60,7 @@ def test_taichi_summation_density_interior(tank_solver):
     from kernels.solver import lattice_density
     sol = tank_solver
     sol.build_neighbours(sol.x)
-    sol._summation_density(sol.x, sol.rho)
+    sol.summation_density(sol.x, sol.rho)
     rho = sol.rho.to_numpy()
     x = sol.x.to_numpy()
     kind = sol.kind.to_numpy()

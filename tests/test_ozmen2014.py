@@ -201,7 +201,8 @@ def test_tables_and_report_on_a_synthetic_run(scene, tmp_path):
     assert m["table1_mean_err_paper_printed"] == 9.24
     assert m["table2_mean_err_paper_printed"] == 12.42
 
-    files = scene.report(s, run, d)
+    from app.report_context import ReportContext
+    files = scene.report(s, run, ReportContext(d))
     assert files == ["report.md", "profiles.png", "gauges.png", "pressure_T29.69.png"]
     for f in files:
         assert os.path.getsize(os.path.join(d, f)) > 1000

@@ -245,6 +245,7 @@ def test_report(scene, run):
     assert os.path.getsize(os.path.join(out, "gauges_depth.png")) > 10000
     pics = [f for f in os.listdir(out) if f.startswith("pressure_t")]
     assert pics == ["pressure_t03.00s.png"]            # of 3, 6, 10, 20 s only 3 s is reached
-    files = scene.report(s, rd, out)
+    from app.report_context import ReportContext
+    files = scene.report(s, rd, ReportContext(out))
     assert files[0] == "report.md" and "gauges_depth.png" in files
     assert all(os.path.exists(os.path.join(out, f)) for f in files)

@@ -38,8 +38,8 @@ def brute_force_neighbours(x, r_list, alive):
 
 
 def solver_neighbour_sets(sol):
-    cnt = sol.nbr_count.to_numpy()
-    nbr = sol.nbr.to_numpy()
+    cnt = sol.grid.nbr_count.to_numpy()
+    nbr = sol.grid.nbr.to_numpy()
     lists = [nbr[i, :cnt[i]] for i in range(sol.N)]
     for i, l in enumerate(lists):               # no duplicates, no self, valid indices
         assert len(set(l.tolist())) == len(l), f"duplicate neighbour of {i}"
@@ -78,7 +78,7 @@ def test_neighbour_search_equals_brute_force(nbr_solver):
     inside = assert_same_neighbours(sol, x, np.ones(sol.N, bool))
     assert inside.sum(1).mean() > 15           # a real test: ~28 neighbours on average
     # the relation is symmetric
-    cnt, nbr = sol.nbr_count.to_numpy(), sol.nbr.to_numpy()
+    cnt, nbr = sol.grid.nbr_count.to_numpy(), sol.grid.nbr.to_numpy()
     m = np.zeros((sol.N, sol.N), bool)
     for i in range(sol.N):
         m[i, nbr[i, :cnt[i]]] = True
@@ -101,7 +101,7 @@ def test_neighbour_search_rebuild_clustered_and_dead(nbr_solver):
     try:
         sol.build_neighbours(sol.xs)
         assert_same_neighbours(sol, x2, alive)
-        cnt = sol.nbr_count.to_numpy()
+        cnt = sol.grid.nbr_count.to_numpy()
         assert np.all(cnt[~alive] == 0)
         assert cnt.max() > 50                  # the cluster really is dense
     finally:
@@ -123,23 +123,23 @@ def test_neighbour_overflow_raises(ti_debug):
 # ---------------------------------------------------------------- the PPE of one step
 def assemble_ppe(sol, dt):
     sol.build_neighbours(sol.x)
-    sol._summation_density(sol.x, sol.rho)
+    sol.summation_density(sol.x, sol.rho)
     sol.predict(dt)
-    sol._summation_density(sol.xs, sol.rho_star)
-    sol._classify()
-    sol._compress_dummies()
-    sol._assemble(dt)
-    sol._contract_dummies()
+    sol.summation_density(sol.xs, sol.rho_star)
+    sol.classify()
+    sol.ppe.compress_dummies()
+    sol.ppe.assemble_rows(dt)
+    sol.ppe.contract_dummies()
 
 
 def dense_matrix(sol):
     """Row i of the PPE: diag_i p_i - sum_k coef_ik p_col(ik) (duplicate columns summed)."""
     n = sol.N
     unknown = sol.unknown.to_numpy() == 1
-    diag = sol.diag.to_numpy()
-    cnt = sol.row_count.to_numpy()
-    col = sol.row_col.to_numpy()
-    coef = sol.row_coef.to_numpy()
+    diag = sol.ppe.diag.to_numpy()
+    cnt = sol.ppe.row_count.to_numpy()
+    col = sol.ppe.row_col.to_numpy()
+    coef = sol.ppe.row_coef.to_numpy()
     A = np.zeros((n, n))
     for i in np.flatnonzero(unknown):
         A[i, i] += diag[i]
@@ -156,14 +156,14 @@ def ppe(ti_debug):
     ps = sc.create_particles(s)
     sol = ISPHSolver(ps, SolverParams(h_over_dx=s["h_over_dx"]))
     assemble_ppe(sol, DT)
-    assert sol.overflow[None] == 0, "PPE row overflow"
+    assert sol.ppe.overflow[None] == 0, "PPE row overflow"
     A, unknown = dense_matrix(sol)
     idx = np.flatnonzero(unknown)
     return dict(sol=sol, A=A, unknown=unknown, idx=idx, Au=A[np.ix_(idx, idx)],
-                b=sol.rhs.to_numpy()[idx], xs=sol.xs.to_numpy(),
+                b=sol.ppe.rhs.to_numpy()[idx], xs=sol.xs.to_numpy(),
                 rho_star=sol.rho_star.to_numpy(), kind=sol.kind.to_numpy(),
                 free_surface=sol.free_surface.to_numpy() == 1,
-                nbr_count=sol.nbr_count.to_numpy(), nbr=sol.nbr.to_numpy(), s=s)
+                nbr_count=sol.grid.nbr_count.to_numpy(), nbr=sol.grid.nbr.to_numpy(), s=s)
 
 
 def test_ppe_columns_are_unknowns(ppe):
@@ -291,22 +291,22 @@ def test_particle_shifting_laws(ti_debug):
     ps.x[f] += rng.uniform(-0.1, 0.1, size=(f.sum(), 2)) * s["dx"]     # a disordered lattice
     solver = ISPHSolver(ps, SolverParams(shifting=2.0))
     solver.build_neighbours(solver.x)
-    solver._summation_density(solver.x, solver.rho_star)
-    solver._classify()
+    solver.summation_density(solver.x, solver.rho_star)
+    solver.classify()
     x0 = solver.x.to_numpy()
-    solver._shift_particles(0.002)                      # v = 0: nothing moves
+    solver.shifting.shift_particles(0.002)                      # v = 0: nothing moves
     assert np.array_equal(solver.x.to_numpy(), x0)
     v = np.zeros_like(x0)
     v[f] = [1.0, 0.0]
     solver.v.from_numpy(v)
-    solver._shift_particles(0.01)
+    solver.shifting.shift_particles(0.01)
     dr = solver.x.to_numpy() - x0
     assert np.abs(dr[~f]).max() == 0.0                  # walls and dummies stay
     mag = np.linalg.norm(dr[f], axis=1)
     assert mag.max() <= 0.1 * s["dx"] * (1 + 1e-9) and mag.max() > 0.0
     # free-surface particles: the shift is perpendicular to -grad C (the outward normal)
     fs = solver.free_surface.to_numpy() == 1
-    sh = solver.shift.to_numpy()
+    sh = solver.shifting.shift.to_numpy()
     from kernels.sph_kernel import dwdr_numpy
     h = s["h_over_dx"] * s["dx"]
     for i in np.flatnonzero(fs)[:10]:
@@ -338,10 +338,10 @@ def test_smagorinsky_eddy_viscosity_of_linear_flows(ti_debug, flow):
     cs, nu = 0.12, 1e-6
     solver = ISPHSolver(ps, SolverParams(turbulence="smagorinsky", smagorinsky_cs=cs, nu=nu))
     solver.build_neighbours(solver.x)
-    solver._summation_density(solver.x, solver.rho)
-    solver.max_nu_t[None] = 0.0
-    solver._eddy_viscosity()
-    nu_t = solver.nu_eff.to_numpy() - nu
+    solver.summation_density(solver.x, solver.rho)
+    solver.predictor.max_nu_t[None] = 0.0
+    solver.predictor.eddy_viscosity()
+    nu_t = solver.predictor.nu_eff.to_numpy() - nu
     h = s["h_over_dx"] * s["dx"]
     fluid_x = ps.x[f]
     others = ps.x[~f]
@@ -356,7 +356,7 @@ def test_smagorinsky_eddy_viscosity_of_linear_flows(ti_debug, flow):
     else:
         assert np.abs(got).max() < 1e-3 * g * (cs * s["dx"]) ** 2
     assert np.all(nu_t[~f] == 0.0)                       # walls and dummies carry nu only
-    assert solver.max_nu_t[None] >= got.max() * (1 - 1e-12)
+    assert solver.predictor.max_nu_t[None] >= got.max() * (1 - 1e-12)
 
 
 def test_smagorinsky_off_is_the_laminar_step(ti_debug):
@@ -396,7 +396,7 @@ def _stream_over_bed(ti_debug, prm_kw, U=1.0, dx=0.04, normal=False):
     ps.v = np.where(f[:, None], [0.0, -U] if normal else [U, 0.0], 0.0)
     solver = ISPHSolver(ps, SolverParams(g=0.0, **prm_kw))
     solver.build_neighbours(solver.x)
-    solver._summation_density(solver.x, solver.rho)
+    solver.summation_density(solver.x, solver.rho)
     dt = 1e-4
     solver.predict(dt)
     ax = (solver.vs.to_numpy()[:, 0] - ps.v[:, 0]) / dt
@@ -419,7 +419,7 @@ def test_wall_shear_factor_is_the_no_slip_shear(ti_debug):
     nu, U = 1e-3, 1.0
     tau, solver, dx = _stream_over_bed(ti_debug, dict(nu=nu), U=U)
     assert tau > 0
-    assert abs(tau / (1000.0 * nu * U * solver.wall_k_val) - 1.0) < 0.02
+    assert abs(tau / (1000.0 * nu * U * solver.predictor.wall_k_val) - 1.0) < 0.02
 
 
 @pytest.mark.parametrize("ks", [0.0, 0.002])

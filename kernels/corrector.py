@@ -1,0 +1,147 @@
+"""Step 6 (method.md): the corrector, eqs. 18-19.
+
+    u_{t+1} = u* - (1/rho) grad p dt,   r_{t+1} = r_t + (u_{t+1} + u_t)/2 dt  (eq. 19)
+
+(or r* + du** dt, the positions the PPE made density-invariant: position_update "projected"),
+with the pressure gradient of eq. 7 (symmetric), the kernel-corrected one of Bonet & Lok, or
+a hybrid (corrected on free-surface particles only), and a wall-contact guard.
+"""
+
+import taichi as ti
+
+from .neighbours import NeighbourGrid
+from .particles import FLUID
+from .sph_kernel import make_taichi_kernel_funcs
+from .state import ParticleState, scalar_field
+
+_, dwdr_cubic = make_taichi_kernel_funcs()
+
+PRESSURE_GRADIENTS = {"symmetric": 0, "corrected": 1, "hybrid": 2}
+
+
+@ti.data_oriented
+class PressureCorrector:
+    """u_{t+1}, r_{t+1} from u*, r* and p; the fluid's largest speed, kinetic energy and
+    count as it goes."""
+
+    def __init__(self, state: ParticleState, grid: NeighbourGrid, params):
+        prm = params
+        fp = state.fp
+        self.N = state.N
+        self.gradient = PRESSURE_GRADIENTS[prm.pressure_gradient]
+        self.trapezoid = 1 if prm.position_update == "trapezoid" else 0
+        self.h, self.mass, self.rho0 = state.h, state.mass, state.rho0
+        self.x, self.v, self.xs, self.vs = state.x, state.v, state.xs, state.vs
+        self.p, self.rho_star = state.p, state.rho_star
+        self.kind, self.alive, self.free_surface = state.kind, state.alive, state.free_surface
+        self.rho_of = state.rho_of
+        self.nbr_count, self.nbr = grid.nbr_count, grid.nbr
+        self.contact = scalar_field(fp, prm.wall_contact * state.dx)
+        self.contacts = ti.field(ti.i32, shape=())
+        self.max_speed = ti.field(fp, shape=())
+        self.kinetic = ti.field(ti.f64, shape=())
+        self.n_fluid_alive = ti.field(ti.i32, shape=())
+
+    def correct(self, dt: float) -> float:
+        """The corrector; returns the largest fluid speed."""
+        self._corrector(dt, self.gradient, self.trapezoid)
+        return float(self.max_speed[None])
+
+    @ti.func
+    def grad_p_symmetric(self, i):
+        """(grad p / rho)_i = sum_j m_j (p_i/rho_i^2 + p_j/rho_j^2) grad_i W_ij (paper, eq. 7)."""
+        h, m = self.h[None], self.mass[None]
+        rhoi = self.rho_star[i]
+        gp = ti.Vector([0.0, 0.0])
+        for k in range(self.nbr_count[i]):
+            j = self.nbr[i, k]
+            rij = self.xs[i] - self.xs[j]
+            r = rij.norm()
+            if r < 2.0 * h and r > 0.0 and self.alive[j] == 1:
+                rhoj = self.rho_of(j, self.rho_star)
+                gp += m * (self.p[i] / (rhoi * rhoi) + self.p[j] / (rhoj * rhoj)) * \
+                    dwdr_cubic(r, h) / r * rij
+        return gp
+
+    @ti.func
+    def grad_p_corrected(self, i):
+        """(grad p / rho0)_i = B_i^-1 sum_j V_j (p_j - p_i) grad_i W_ij / rho0, with
+        B_i = sum_j V_j (r_j - r_i) (x) grad_i W_ij (kernel gradient correction, Bonet & Lok
+        1999, as in Lind et al. 2012): exact for a linear p even where the support is cut,
+        so a free-surface particle (p = 0) feels the whole hydrostatic gradient, not half."""
+        h, rho0 = self.h[None], self.rho0[None]
+        vol = self.mass[None] / rho0
+        s = ti.Vector([0.0, 0.0])
+        B = ti.Matrix([[0.0, 0.0], [0.0, 0.0]])
+        for k in range(self.nbr_count[i]):
+            j = self.nbr[i, k]
+            rij = self.xs[i] - self.xs[j]
+            r = rij.norm()
+            if r < 2.0 * h and r > 0.0 and self.alive[j] == 1:
+                gw = dwdr_cubic(r, h) / r * rij
+                s += vol * (self.p[j] - self.p[i]) * gw
+                B += vol * (-rij).outer_product(gw)
+        det = B.determinant()
+        gp = s
+        if det > 0.25:        # too few neighbours to trust the correction: keep it plain
+            gp = B.inverse() @ s
+        return gp / rho0
+
+    @ti.kernel
+    def _corrector(self, dt: ti.f64, corrected: ti.i32, trapezoid: ti.i32):
+        """u_{t+1} = u* - (1/rho) grad p dt; r_{t+1} = r_t + (u_{t+1} + u_t)/2 dt (eq. 19)."""
+        m = self.mass[None]
+        self.max_speed[None] = 0.0
+        self.kinetic[None] = 0.0
+        self.n_fluid_alive[None] = 0
+        for i in range(self.N):
+            if self.alive[i] == 1 and self.kind[i] == FLUID:
+                gp = ti.Vector([0.0, 0.0])
+                if corrected == 1 or (corrected == 2 and self.free_surface[i] == 1):
+                    gp = self.grad_p_corrected(i)
+                else:
+                    gp = self.grad_p_symmetric(i)
+                vnew = self.vs[i] - gp * dt
+                # Wall contact: a particle within `contact` of a wall or dummy particle loses
+                # the velocity component that closes the gap (an inelastic collision).  In
+                # the flow the nearest wall particle is dx away and this never acts; it
+                # stops a free-surface particle (p = 0, so no pressure force) from flying
+                # through a dry wall whose particles also have p = 0.
+                hit = 0
+                if self.contact[None] > 0.0:
+                    for k in range(self.nbr_count[i]):
+                        j = self.nbr[i, k]
+                        if self.kind[j] != FLUID:
+                            rij = self.xs[i] - self.xs[j]
+                            r = rij.norm()
+                            if r < self.contact[None] and r > 0.0:
+                                e = rij / r
+                                vn = vnew.dot(e)
+                                if vn < 0.0:
+                                    vnew -= vn * e
+                                    hit = 1
+                if hit == 1:
+                    self.contacts[None] += 1
+                if trapezoid == 1 and hit == 0:     # eq. 19 as printed
+                    self.x[i] = self.x[i] + 0.5 * (vnew + self.v[i]) * dt
+                else:                  # r* + du** dt: the positions the PPE made density-invariant
+                    self.x[i] = self.x[i] + vnew * dt
+                self.v[i] = vnew
+                sp = vnew.norm()
+                ti.atomic_max(self.max_speed[None], sp)
+                self.kinetic[None] += ti.cast(0.5 * m * sp * sp, ti.f64)
+                self.n_fluid_alive[None] += 1
+
+    @ti.kernel
+    def fluid_stats(self):
+        """The largest fluid speed, kinetic energy and fluid count at the current state."""
+        m = self.mass[None]
+        self.max_speed[None] = 0.0
+        self.kinetic[None] = 0.0
+        self.n_fluid_alive[None] = 0
+        for i in range(self.N):
+            if self.alive[i] == 1 and self.kind[i] == FLUID:
+                sp = self.v[i].norm()
+                ti.atomic_max(self.max_speed[None], sp)
+                self.kinetic[None] += ti.cast(0.5 * m * sp * sp, ti.f64)
+                self.n_fluid_alive[None] += 1

@@ -1,0 +1,77 @@
+"""Step 4 (method.md): the free surface and the particles that carry a PPE unknown.
+
+A fluid particle is free surface (Dirichlet p = 0) where its predicted density rho* is below
+beta rho0 (the paper's test, beta = 0.97), optionally also where the divergence of position
+falls below a threshold.  A wall particle carries an unknown while fluid lies within 2h of
+it and its own density shows no cut support (a wall at the waterline is free surface too).
+"""
+
+import taichi as ti
+
+from .neighbours import NeighbourGrid
+from .particles import FLUID, WALL
+from .sph_kernel import make_taichi_kernel_funcs
+from .state import ParticleState, scalar_field
+
+_, dwdr_cubic = make_taichi_kernel_funcs()
+
+
+@ti.data_oriented
+class FreeSurface:
+    """Sets state.free_surface and state.unknown from rho* and the list at r*."""
+
+    def __init__(self, state: ParticleState, grid: NeighbourGrid, params):
+        prm = params
+        fp = state.fp
+        self.N = state.N
+        self.h, self.mass, self.rho0 = state.h, state.mass, state.rho0
+        self.xs, self.rho_star = state.xs, state.rho_star
+        self.kind, self.alive = state.kind, state.alive
+        self.free_surface, self.unknown = state.free_surface, state.unknown
+        self.nbr_count, self.nbr = grid.nbr_count, grid.nbr
+        self.beta = scalar_field(fp, prm.beta)
+        self.fs_divr = scalar_field(fp, prm.fs_position_divergence or 0.0)
+        self.wet_by_surface = scalar_field(ti.i32, 1 if prm.wall_wet_by_surface else 0)
+        self.n_fs = ti.field(ti.i32, shape=())
+
+    @ti.kernel
+    def classify(self):
+        """Free surface: fluid with rho* < beta rho0 (p = 0, Dirichlet).  A wall particle
+        carries an unknown while a non-free-surface fluid particle is within 2h of it and its
+        own density is not below beta rho0."""
+        h = self.h[None]
+        self.n_fs[None] = 0
+        for i in range(self.N):
+            self.unknown[i] = 0
+            self.free_surface[i] = 0
+            if self.alive[i] == 1 and self.kind[i] == FLUID:
+                # divergence of position, sum_j V_j (r_j - r_i).grad_i W_ij: 2 in the bulk in
+                # 2D, about 1 on a surface; a safeguard for a surface layer that has been
+                # pressed into the layer below (its density then reads as bulk)
+                divr = 0.0
+                vol = self.mass[None] / self.rho0[None]
+                for k in range(self.nbr_count[i]):
+                    j = self.nbr[i, k]
+                    rij = self.xs[i] - self.xs[j]
+                    r = rij.norm()
+                    if r < 2.0 * h and r > 0.0:
+                        divr += -vol * r * dwdr_cubic(r, h)
+                if self.rho_star[i] < self.beta[None] * self.rho0[None] or divr < self.fs_divr[None]:
+                    self.free_surface[i] = 1
+                    self.n_fs[None] += 1
+                else:
+                    self.unknown[i] = 1
+        for i in range(self.N):
+            if self.kind[i] == WALL:
+                wet = 0
+                for k in range(self.nbr_count[i]):
+                    j = self.nbr[i, k]
+                    if self.kind[j] == FLUID and self.alive[j] == 1 and \
+                            (self.wet_by_surface[None] == 1 or self.free_surface[j] == 0):
+                        if (self.xs[i] - self.xs[j]).norm() < 2.0 * h:
+                            wet = 1
+                # a wall particle at the waterline has a density deficit like a free-surface
+                # particle (fluid missing from its support): it is free surface too
+                if self.rho_star[i] < self.beta[None] * self.rho0[None]:
+                    wet = 0
+                self.unknown[i] = wet

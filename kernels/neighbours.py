@@ -1,0 +1,131 @@
+"""Step 1 (method.md): the neighbour list, on a uniform grid of cells 2h + skin wide.
+
+Particles are binned by a counting sort (count per cell, prefix sum, scatter); each alive
+particle's list holds every alive j != i within r_list = 2h + skin (a Verlet list: it stays
+valid while no particle has moved more than skin/2).  The grid spans the particle set's
+domain; a particle outside it (or NaN) has escaped, which stops the step.
+"""
+
+import math
+
+import numpy as np
+import taichi as ti
+
+from .state import ParticleState, SolverError, scalar_field
+
+
+def neighbour_capacity(r_list_over_dx: float, setting: int) -> int:
+    """The list's capacity: the setting, or 1.5 times a square lattice's count within
+    r_list if that is more (h = 2 l0 has 69 lattice neighbours within 4.6 l0: 64 would
+    overflow at once)."""
+    r = r_list_over_dx
+    k = np.arange(-int(r) - 1, int(r) + 2)
+    lattice = int(np.sum(k[:, None] ** 2 + k[None, :] ** 2 <= r * r))
+    return max(setting, int(math.ceil(1.5 * lattice)))
+
+
+@ti.data_oriented
+class NeighbourGrid:
+    """Cell grid and fixed-capacity neighbour lists (nbr_count[i], nbr[i, k])."""
+
+    def __init__(self, state: ParticleState, domain, skin_over_dx: float, max_neighbours: int):
+        fp = state.fp
+        self.N = n = state.N
+        self.alive = state.alive
+        self.domain = domain
+        self.r_list = 2.0 * state.h_val + skin_over_dx * state.dx
+        xmin, xmax, ymin, ymax = domain
+        cs = self.r_list
+        self.gnx = int(math.ceil((xmax - xmin) / cs)) + 1
+        self.gny = int(math.ceil((ymax - ymin) / cs)) + 1
+        self.ncell = self.gnx * self.gny
+        self.rlist2 = scalar_field(fp, self.r_list ** 2)
+        self.grid_origin = ti.Vector.field(2, fp, shape=())
+        self.grid_origin[None] = [xmin, ymin]
+        self.cell_size = scalar_field(fp, cs)
+
+        self.cell_count = ti.field(ti.i32, shape=self.ncell)
+        self.cell_start = ti.field(ti.i32, shape=self.ncell + 1)
+        self.pcell = ti.field(ti.i32, shape=n)
+        self.rank = ti.field(ti.i32, shape=n)
+        self.sorted_idx = ti.field(ti.i32, shape=n)
+        self.max_nbr = neighbour_capacity(self.r_list / state.dx, max_neighbours)
+        self.nbr_count = ti.field(ti.i32, shape=n)
+        self.nbr = ti.field(ti.i32, shape=(n, self.max_nbr))
+        self.overflow = ti.field(ti.i32, shape=())
+        self.escaped = ti.field(ti.i32, shape=())
+
+    @ti.func
+    def cell_of(self, r):
+        rel = (r - self.grid_origin[None]) / self.cell_size[None]
+        return ti.cast(ti.floor(rel[0]), ti.i32), ti.cast(ti.floor(rel[1]), ti.i32)
+
+    @ti.kernel
+    def _bin_particles(self, pos: ti.template()):
+        for c in range(self.ncell):
+            self.cell_count[c] = 0
+        for i in range(self.N):
+            self.pcell[i] = -1
+            if self.alive[i] == 1:
+                cx, cy = self.cell_of(pos[i])
+                if cx < 0 or cx >= self.gnx or cy < 0 or cy >= self.gny or ti.math.isnan(pos[i][0]) or ti.math.isnan(pos[i][1]):
+                    self.escaped[None] += 1
+                else:
+                    c = cy * self.gnx + cx
+                    self.pcell[i] = c
+                    self.rank[i] = ti.atomic_add(self.cell_count[c], 1)
+
+    @ti.kernel
+    def _prefix_sum(self):
+        ti.loop_config(serialize=True)
+        for c in range(self.ncell):
+            self.cell_start[c + 1] = self.cell_start[c] + self.cell_count[c]
+
+    @ti.kernel
+    def _scatter_sorted(self):
+        for i in range(self.N):
+            c = self.pcell[i]
+            if c >= 0:
+                self.sorted_idx[self.cell_start[c] + self.rank[i]] = i
+
+    @ti.kernel
+    def _fill_neighbours(self, pos: ti.template()):
+        """Neighbours within 2h + skin of every particle."""
+        for i in range(self.N):
+            cnt = 0
+            if self.alive[i] == 1 and self.pcell[i] >= 0:
+                cx, cy = self.cell_of(pos[i])
+                for ox, oy in ti.ndrange((-1, 2), (-1, 2)):
+                    nx, ny = cx + ox, cy + oy
+                    if 0 <= nx < self.gnx and 0 <= ny < self.gny:
+                        c = ny * self.gnx + nx
+                        for s in range(self.cell_start[c], self.cell_start[c + 1]):
+                            j = self.sorted_idx[s]
+                            if j != i:
+                                d = pos[i] - pos[j]
+                                if d.dot(d) < self.rlist2[None]:
+                                    if cnt < self.max_nbr:
+                                        self.nbr[i, cnt] = j
+                                    else:
+                                        self.overflow[None] = 1
+                                    cnt += 1
+            self.nbr_count[i] = ti.min(cnt, self.max_nbr)
+
+    def build(self, pos):
+        """The lists at positions `pos` (the state's x or xs); SolverError on overflow or
+        an escaped particle."""
+        self.cell_start[0] = 0
+        self._bin_particles(pos)
+        self._prefix_sum()
+        self._scatter_sorted()
+        self._fill_neighbours(pos)
+        if self.overflow[None]:
+            self.overflow[None] = 0
+            raise SolverError(
+                f"neighbour list overflow (more than {self.max_nbr} neighbours within "
+                f"2h + skin): particles have clumped; raise max_neighbours or reduce dt")
+        if self.escaped[None]:
+            n = self.escaped[None]
+            self.escaped[None] = 0
+            raise SolverError(f"{n} particle(s) left the domain {self.domain} "
+                              f"(NaN or escaped through a wall)")

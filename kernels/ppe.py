@@ -1,0 +1,214 @@
+"""Step 5 (method.md): the pressure Poisson equation, eq. 17, assembled row by row.
+
+    div(1/rho* grad p) = (rho0 - rho*)/(rho0 dt^2)
+
+with the Shao & Lo Laplacian, multiplied by -V_i so that the matrix is symmetric positive
+definite: diag_i p_i - sum_k coef_ik p_col(i,k) = rhs_i on every particle that carries an
+unknown (free-surface fluid is Dirichlet p = 0 and drops out).
+
+Boundary rule: wall particles carry PPE unknowns; a dummy particle takes its wall particle's
+pressure plus the hydrostatic increment along the wall normal, p_d = p_w + rho0 g.(r_d - r_w).
+This is a Neumann condition dp/dn = rho0 g.n, the one the momentum equation gives at a wall
+at rest; a plain copy (dp/dn = 0) would under-press the bed by rho0 g dx per dummy row.  To
+keep the matrix symmetric (CG needs it) the dummy is eliminated from the quadratic form
+1/2 sum_edges A_e (p_a - p_b)^2: an edge (i, d) becomes an edge (i, w(d)) with the same
+weight and a constant moved to the right-hand side.  Wall particles solve the same
+density-invariant PPE, but their source is clipped to compression only (a wall pushes, it
+never pulls): a wall particle next to a dry patch has a summation density far below rho0
+that is not a compression of the fluid.
+"""
+
+import taichi as ti
+
+from .neighbours import NeighbourGrid
+from .particles import DUMMY, FLUID, WALL
+from .sph_kernel import make_taichi_kernel_funcs
+from .state import ParticleState, SolverError, lattice_density, scalar_field
+
+w_cubic, dwdr_cubic = make_taichi_kernel_funcs()
+
+
+@ti.data_oriented
+class PressurePoisson:
+    """The PPE's rows (stored coefficients), their assembly with the dummy elimination, and
+    the operator (A v)_i that the linear solver applies."""
+
+    def __init__(self, state: ParticleState, grid: NeighbourGrid, params):
+        prm = params
+        fp = state.fp
+        n = self.N = state.N
+        self.h, self.mass, self.rho0, self.eta2 = state.h, state.mass, state.rho0, state.eta2
+        self.x, self.xs = state.x, state.xs
+        self.rho, self.rho_star, self.p = state.rho, state.rho_star, state.p
+        self.kind, self.wall_of, self.alive = state.kind, state.wall_of, state.alive
+        self.free_surface, self.unknown = state.free_surface, state.unknown
+        self.c_dummy = state.c_dummy
+        self.rho_of = state.rho_of
+        self.nbr_count, self.nbr = grid.nbr_count, grid.nbr
+
+        self.alpha = scalar_field(fp, prm.density_relaxation)
+        self.rho_lattice_val = lattice_density(prm.rho0, state.dx, state.h_val)
+        self.rho_lattice = scalar_field(fp, self.rho_lattice_val)
+        self.max_row = grid.max_nbr + 48
+        self.row_count = ti.field(ti.i32, shape=n)
+        self.row_col = ti.field(ti.i32, shape=(n, self.max_row))
+        self.row_coef = ti.field(fp, shape=(n, self.max_row))
+        self.diag = ti.field(fp, shape=n)
+        self.rhs = ti.field(fp, shape=n)
+        self.dummy_compression = ti.field(fp, shape=n)   # on walls: their dummies' rho* - rho_t
+        self.overflow = ti.field(ti.i32, shape=())
+
+    def assemble(self, dt: float):
+        """The rows for this step (needs rho, rho*, the classification, the list at r*)."""
+        self.compress_dummies()
+        self.assemble_rows(dt)
+        self.contract_dummies()
+        if self.overflow[None]:
+            self.overflow[None] = 0
+            raise SolverError(f"PPE row overflow (more than {self.max_row} entries)")
+
+    @ti.func
+    def ppe_coef(self, i, j, r):
+        """V_i m_j 8/(rho_i + rho_j)^2 (-r_ij . grad W)/(r^2 + eta^2): Shao & Lo Laplacian
+        (eq. 17) times -V_i, so that the matrix is symmetric positive definite."""
+        m = self.mass[None]
+        rs = self.rho_of(i, self.rho_star) + self.rho_of(j, self.rho_star)
+        return (m * m / self.rho0[None]) * 8.0 / (rs * rs) * \
+            (-r * dwdr_cubic(r, self.h[None])) / (r * r + self.eta2[None])
+
+    @ti.kernel
+    def compress_dummies(self):
+        """Galerkin elimination of the dummies (p_d = p_w + c_d) sums a dummy's PPE row into
+        its wall particle's row: the wall row's source gains the dummy's compression
+        rho*_d - rho_t,d = sum_fluid m (W(r*_i - r_d) - W(r_i - r_d)) (walls do not move)."""
+        h, m = self.h[None], self.mass[None]
+        for i in range(self.N):
+            self.dummy_compression[i] = 0.0
+        for i in range(self.N):
+            if self.alive[i] == 1 and self.kind[i] == FLUID:
+                for k in range(self.nbr_count[i]):
+                    j = self.nbr[i, k]
+                    if self.kind[j] == DUMMY:
+                        dw = w_cubic((self.xs[i] - self.xs[j]).norm(), h) - \
+                            w_cubic((self.x[i] - self.x[j]).norm(), h)
+                        self.dummy_compression[self.wall_of[j]] += m * dw
+
+    @ti.kernel
+    def assemble_rows(self, dt: ti.f64):
+        """PPE rows: diag_i p_i - sum_col coef p_col = rhs_i."""
+        h, rho0 = self.h[None], self.rho0[None]
+        vol = self.mass[None] / rho0
+        for i in range(self.N):
+            self.row_count[i] = 0
+            self.diag[i] = 0.0
+            self.rhs[i] = 0.0
+        for i in range(self.N):
+            if self.unknown[i] == 1:
+                diag = 0.0
+                rhs = 0.0
+                cnt = 0
+                near_fs = 0
+                for k in range(self.nbr_count[i]):
+                    j = self.nbr[i, k]
+                    r = (self.xs[i] - self.xs[j]).norm()
+                    if r < 2.0 * h and self.alive[j] == 1:
+                        a = self.ppe_coef(i, j, r)
+                        col = -1
+                        if self.kind[j] == FLUID and self.free_surface[j] == 1:
+                            near_fs = 1
+                        if self.kind[j] == DUMMY:
+                            w = self.wall_of[j]
+                            if w != i:
+                                diag += a
+                                if self.unknown[w] == 1:
+                                    col = w
+                                    rhs += a * self.c_dummy[j]
+                        else:
+                            diag += a
+                            if self.unknown[j] == 1:
+                                col = j
+                        if col >= 0:
+                            if cnt < self.max_row:
+                                self.row_col[i, cnt] = col
+                                self.row_coef[i, cnt] = a
+                            else:
+                                self.overflow[None] = 1
+                            cnt += 1
+                # eq. 17 source (rho* - rho0)/(rho0 dt^2), split as the compression of this
+                # step (rho* - rho_t) plus alpha times the error carried in (rho_t - rho0);
+                # alpha = 1 is the paper's density-invariant source exactly
+                # (the carried error is measured from the lattice density, so that water at
+                # rest on a lattice has no source)
+                # Near the free surface (a free-surface particle within 2h) the density deficit
+                # is the cut kernel support, not an expansion: correcting it would pull the
+                # surface down as a spurious tension, so only compression is corrected there.
+                err = self.rho[i] - self.rho_lattice[None]
+                if near_fs == 1 or self.kind[i] == WALL:
+                    err = ti.max(err, 0.0)
+                src = ((self.rho_star[i] - self.rho[i]) + self.dummy_compression[i] +
+                       self.alpha[None] * err) / (rho0 * dt * dt)
+                if self.kind[i] == WALL:
+                    src = ti.max(src, 0.0)      # a wall pushes, it never pulls
+                self.row_count[i] = ti.min(cnt, self.max_row)
+                self.diag[i] = diag
+                self.rhs[i] = rhs + vol * src
+
+    @ti.kernel
+    def contract_dummies(self):
+        """Rows of wall particles gain the edges of their dummies (Galerkin elimination of
+        p_d = p_w(d) + c_d from the quadratic form 1/2 sum_edges A_e (P_a - P_b)^2).
+        For an edge (i, d), row w = w(d) gets A (p_w + c_d - P_i), where P_i is p_i for an
+        unknown, 0 for a Dirichlet particle, p_w(i) + c_i for a dummy of a wet wall."""
+        h = self.h[None]
+        for i in range(self.N):
+            if self.alive[i] == 1:
+                for k in range(self.nbr_count[i]):
+                    j = self.nbr[i, k]
+                    if self.kind[j] == DUMMY:
+                        w = self.wall_of[j]
+                        r = (self.xs[i] - self.xs[j]).norm()
+                        # unknown carried by P_i, and its constant
+                        u = -1
+                        ci = 0.0
+                        if self.kind[i] == DUMMY:
+                            if self.unknown[self.wall_of[i]] == 1:
+                                u = self.wall_of[i]
+                                ci = self.c_dummy[i]
+                        elif self.unknown[i] == 1:
+                            u = i
+                        if self.unknown[w] == 1 and r < 2.0 * h and w != i and u != w and \
+                                not (self.kind[i] == DUMMY and self.wall_of[i] == w):
+                            a = self.ppe_coef(i, j, r)
+                            self.diag[w] += a
+                            self.rhs[w] += a * (ci - self.c_dummy[j])
+                            if u >= 0:
+                                s = ti.atomic_add(self.row_count[w], 1)
+                                if s < self.max_row:
+                                    self.row_col[w, s] = u
+                                    self.row_coef[w, s] = a
+                                else:
+                                    self.overflow[None] = 1
+        for i in range(self.N):
+            self.row_count[i] = ti.min(self.row_count[i], self.max_row)
+
+    @ti.func
+    def row_apply(self, i, v: ti.template()):
+        """(A v)_i = diag_i v_i - sum_k coef_ik v_col(i,k): one row of the PPE matrix."""
+        s = self.diag[i] * v[i]
+        for k in range(self.row_count[i]):
+            s -= self.row_coef[i, k] * v[self.row_col[i, k]]
+        return s
+
+    @ti.kernel
+    def dummy_pressure(self, clip: ti.i32):
+        """After the solve: p < 0 set to 0 where asked (negative_pressure "clip"); each
+        dummy takes p_w + c_d from its wall particle (0 for a dry wall)."""
+        for i in range(self.N):
+            if clip == 1 and self.p[i] < 0.0:
+                self.p[i] = 0.0
+        for i in range(self.N):
+            if self.kind[i] == DUMMY:
+                w = self.wall_of[i]
+                self.p[i] = 0.0
+                if self.unknown[w] == 1:
+                    self.p[i] = self.p[w] + self.c_dummy[i]

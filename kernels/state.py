@@ -1,0 +1,96 @@
+"""The particle state every component of the step reads and writes (Taichi fields).
+
+Positions and velocities at r_t (x, v) and at the predicted r* (xs, vs), the densities rho_t
+(rho) and rho* (rho_star), the pressure, the particle kinds and flags, and the run's
+constants as 0-D fields (a Python attribute read inside a kernel would freeze at compile).
+Components (neighbours, viscosity, free surface, PPE, linear solver, corrector, shifting)
+bind the fields they use in their own __init__, so each one's inputs are listed there.
+"""
+
+import numpy as np
+import taichi as ti
+
+from .particles import DUMMY, FLUID, ParticleSet
+from .sph_kernel import w_numpy
+
+
+class SolverError(RuntimeError):
+    """The step cannot go on (capacity overflow, NaN, escaped particles)."""
+
+
+def scalar_field(dtype, value):
+    """A 0-D field holding `value`: a constant a kernel reads at run time."""
+    f = ti.field(dtype, shape=())
+    f[None] = value
+    return f
+
+
+def lattice_density(rho0, dx, h):
+    """Summation density m sum_j W_ij of a particle inside a square lattice of spacing dx:
+    the density the kernel assigns to water at rest (999.76 kg/m^3 at h = 1.2 dx, not rho0)."""
+    k = np.arange(-4, 5)
+    r = dx * np.hypot(*np.meshgrid(k, k))
+    return float(rho0 * dx * dx * w_numpy(r, h).sum())
+
+
+@ti.data_oriented
+class ParticleState:
+    """Fields of N particles (fluid, wall, dummy) and the constants of the run."""
+
+    def __init__(self, particles: ParticleSet, params):
+        prm = params
+        self.fp = fp = ti.f64 if prm.precision == "f64" else ti.f32
+        self.np_fp = np.float64 if prm.precision == "f64" else np.float32
+        ps = particles
+        self.N = n = ps.n
+        self.dx = ps.dx
+        self.h_val = prm.h_over_dx * ps.dx
+        self.mass_val = prm.rho0 * ps.dx ** 2
+        self.rho0_val, self.g_val = prm.rho0, prm.g
+
+        self.h = scalar_field(fp, self.h_val)
+        self.mass = scalar_field(fp, self.mass_val)
+        self.rho0 = scalar_field(fp, prm.rho0)
+        self.gravity = scalar_field(fp, prm.g)
+        self.dx_f = scalar_field(fp, ps.dx)
+        self.eta2 = scalar_field(fp, (0.1 * self.h_val) ** 2)   # eta = 0.1 h (eq. 8, 17)
+
+        vec = lambda: ti.Vector.field(2, fp, shape=n)  # noqa: E731
+        sca = lambda: ti.field(fp, shape=n)            # noqa: E731
+        self.x, self.xs, self.v, self.vs = vec(), vec(), vec(), vec()
+        self.rho, self.rho_star, self.p = sca(), sca(), sca()
+        self.c_dummy = sca()                       # p_d - p_w, hydrostatic along the normal
+        self.kind = ti.field(ti.i32, shape=n)
+        self.wall_of = ti.field(ti.i32, shape=n)
+        self.alive = ti.field(ti.i32, shape=n)     # 0 once a particle left through the outlet
+        self.free_surface = ti.field(ti.i32, shape=n)
+        self.unknown = ti.field(ti.i32, shape=n)   # carries a PPE unknown
+
+    def load(self, ps: ParticleSet):
+        """Copy a particle set into the fields (also used to restart)."""
+        self.x.from_numpy(ps.x.astype(self.np_fp))
+        self.xs.from_numpy(ps.x.astype(self.np_fp))
+        self.v.from_numpy(ps.v.astype(self.np_fp))
+        self.vs.from_numpy(ps.v.astype(self.np_fp))
+        self.kind.from_numpy(ps.kind.astype(np.int32))
+        self.wall_of.from_numpy(ps.wall_of.astype(np.int32))
+        c = np.zeros(ps.n)
+        d = ps.kind == DUMMY
+        # p_d = p_w + rho0 g.(r_d - r_w), g = (0, -g)  ->  rho0 g (y_w - y_d)
+        c[d] = self.rho0_val * self.g_val * (ps.x[ps.wall_of[d], 1] - ps.x[d, 1])
+        self.c_dummy.from_numpy(c.astype(self.np_fp))
+        self.alive.from_numpy(np.ones(ps.n, dtype=np.int32))
+        p0 = ps.pressure if ps.pressure is not None else np.zeros(ps.n)
+        self.p.from_numpy(p0.astype(self.np_fp))
+        self.rho.fill(self.rho0_val)
+        self.rho_star.fill(self.rho0_val)
+        self.free_surface.fill(0)
+        self.unknown.fill(0)
+
+    @ti.func
+    def rho_of(self, j, rho_field: ti.template()):
+        """Density used in pair terms: summation for fluid, rho0 for rigid wall/dummy."""
+        r = self.rho0[None]
+        if self.kind[j] == FLUID:
+            r = rho_field[j]
+        return r
