@@ -1,0 +1,164 @@
+"""The code's house: imports run one way (scenes -> particle set -> kernels -> app), no two
+app modules import each other, no kernels file over 600 lines, files written with the
+umask's mode, and the step's components work on their own."""
+import ast
+import os
+import stat
+
+import numpy as np
+import pytest
+
+ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
+
+
+def imports_of(path):
+    """Every module a file imports, at any depth (function-level imports included)."""
+    tree = ast.parse(open(path).read(), filename=path)
+    pkg = os.path.basename(os.path.dirname(path))
+    out = set()
+    for node in ast.walk(tree):
+        if isinstance(node, ast.Import):
+            out.update(a.name for a in node.names)
+        elif isinstance(node, ast.ImportFrom):
+            if node.level:                       # relative: within the file's package
+                base = pkg + ("." + node.module if node.module else "")
+                out.add(base)
+                out.update(f"{base}.{a.name}" for a in node.names)
+            elif node.module:
+                out.add(node.module)
+                out.update(f"{node.module}.{a.name}" for a in node.names)
+    return out
+
+
+def package_files(pkg):
+    d = os.path.join(ROOT, pkg)
+    return sorted(os.path.join(d, f) for f in os.listdir(d) if f.endswith(".py"))
+
+
+def top(name):
+    return name.split(".")[0]
+
+
+def test_kernels_import_neither_app_nor_scenes():
+    bad = {os.path.basename(f): sorted(m for m in imports_of(f) if top(m) in ("app", "scenes"))
+           for f in package_files("kernels")}
+    assert not {k: v for k, v in bad.items() if v}
+
+
+def test_scenes_import_neither_taichi_nor_app():
+    bad = {os.path.basename(f): sorted(m for m in imports_of(f) if top(m) in ("app", "taichi"))
+           for f in package_files("scenes")}
+    assert not {k: v for k, v in bad.items() if v}
+    # and the only kernels module a scene reaches is the numpy particle set and kernel
+    reached = {m for f in package_files("scenes") for m in imports_of(f) if top(m) == "kernels"}
+    assert {m.split(".")[1] for m in reached if "." in m} <= {"particles", "sph_kernel"}
+
+
+def app_import_graph():
+    mods = {os.path.basename(f)[:-3]: f for f in package_files("app")}
+    graph = {}
+    for name, f in mods.items():
+        deps = set()
+        for m in imports_of(f):
+            parts = m.split(".")
+            if parts[0] == "app" and len(parts) > 1 and parts[1] in mods and parts[1] != name:
+                deps.add(parts[1])
+        graph[name] = deps
+    return graph
+
+
+def test_app_modules_have_no_import_cycle():
+    graph = app_import_graph()
+    assert "settings" in graph["cli"] and "settings" in graph["gui"] and "settings" in graph["sweep"]
+    # depth-first search for a cycle of any length
+    state, cycle = {}, []
+
+    def visit(n, path):
+        state[n] = 1
+        for d in graph[n]:
+            if state.get(d) == 1:
+                cycle.append(path + [n, d])
+            elif d not in state:
+                visit(d, path + [n])
+        state[n] = 2
+
+    for n in graph:
+        if n not in state:
+            visit(n, [])
+    assert not cycle, f"app modules that import each other: {cycle}"
+
+
+def test_no_kernels_file_over_600_lines():
+    long = {os.path.basename(f): n for f in package_files("kernels")
+            if (n := len(open(f).read().splitlines())) > 600}
+    assert not long
+
+
+@pytest.mark.parametrize("umask", [0o022, 0o027, 0o002])
+def test_atomic_writes_take_the_umask_mode(tmp_path, umask):
+    # Invariant: an atomically written file has the mode open() would give it, 0666 & ~umask
+    from app.output import write_json, write_npz
+    old = os.umask(umask)
+    try:
+        write_json(str(tmp_path / "a.json"), {"x": 1})
+        write_npz(str(tmp_path / "b.npz"), x=np.zeros(3))
+        with open(tmp_path / "c.txt", "w") as f:      # what a stream gets
+            f.write("x")
+    finally:
+        os.umask(old)
+    want = 0o666 & ~umask
+    for name in ("a.json", "b.npz", "c.txt"):
+        assert stat.S_IMODE(os.stat(tmp_path / name).st_mode) == want, name
+
+
+def test_run_folder_files_share_one_mode(tmp_path):
+    # Invariant: config.yaml, summary.json, final.npz, checkpoint.npz have the streams' mode
+    from app.runner import run_scene
+    from scenes import get_scene
+    sc = get_scene("hydrostatic")
+    s = sc.resolve({"dx": 0.05, "t_end": 0.01, "output_interval": 0.01})
+    old = os.umask(0o022)
+    try:
+        out = str(tmp_path / "run")
+        run_scene(sc, s, out, force=True, quiet=True, threads=1)
+    finally:
+        os.umask(old)
+    modes = {}
+    for dirpath, _, files in os.walk(out):
+        for f in files:
+            p = os.path.join(dirpath, f)
+            modes[os.path.relpath(p, out)] = stat.S_IMODE(os.stat(p).st_mode)
+    for must in ("config.yaml", "summary.json", "final.npz", "checkpoint.npz", "log.csv"):
+        assert must in modes, must
+    assert set(modes.values()) == {0o644}, modes
+
+
+def test_components_on_their_own(ti_debug):
+    # Law: the neighbour grid and the summation density, built without the solver, give a
+    # lattice interior particle the lattice density (eq. 14) and exactly the lattice's
+    # neighbours within r_list
+    from kernels.density import SummationDensity
+    from kernels.neighbours import NeighbourGrid
+    from kernels.particles import FLUID, ParticleSet
+    from kernels.solver import SolverParams
+    from kernels.state import ParticleState, lattice_density
+    dx = 0.01
+    k = np.arange(20)
+    x = np.column_stack([a.ravel() for a in np.meshgrid(k * dx, k * dx)]) + 0.05
+    n = len(x)
+    ps = ParticleSet(x=x, v=np.zeros_like(x), kind=np.full(n, FLUID), wall_of=np.full(n, -1),
+                     dx=dx, domain=(0.0, 0.3, 0.0, 0.3))
+    prm = SolverParams()
+    st = ParticleState(ps, prm)
+    st.load(ps)
+    grid = NeighbourGrid(st, ps.domain, prm.skin_over_dx, prm.max_neighbours)
+    grid.build(st.x)
+    dens = SummationDensity(st, grid)
+    dens.compute(st.x, st.rho)
+    mid = np.flatnonzero((np.abs(x[:, 0] - x[:, 0].mean()) < 2 * dx) &
+                         (np.abs(x[:, 1] - x[:, 1].mean()) < 2 * dx))
+    rho = st.rho.to_numpy()
+    assert np.allclose(rho[mid], lattice_density(prm.rho0, dx, st.h_val), rtol=1e-12)
+    d2 = ((x[mid, None, :] - x[None, :, :]) ** 2).sum(-1)
+    want = (d2 < grid.r_list ** 2).sum(1) - 1
+    assert np.array_equal(grid.nbr_count.to_numpy()[mid], want)
