@@ -26,12 +26,19 @@ def _print_done(out, summary):
     return 0
 
 
+OUTPUT_ERROR_EXIT = 5     # writing the output failed (a full disk); the last checkpoint intact
+
+
 def _guarded(out, fn):
-    """Run fn() -> summary; a blow-up or an interruption becomes a message and an exit code."""
-    from app.runner import Interrupted
+    """Run fn() -> summary; a blow-up, an interruption or a failed write becomes a message
+    and an exit code."""
+    from app.runner import Interrupted, OutputError
     from app.simulation import BlowUp
     try:
         summary = fn()
+    except OutputError as e:
+        print(f"isph: the run stopped: {e}", file=sys.stderr)
+        return OUTPUT_ERROR_EXIT
     except BlowUp as e:
         print(f"isph: the run stopped: {e}\nisph: the last good state is in "
               f"{os.path.join(out, 'last_good.npz')}", file=sys.stderr)
@@ -52,7 +59,8 @@ def cmd_run(a):
     attach = recording_attachments(a)
     return _guarded(out, lambda: run_scene(scene, s, out, force=a.force, arch=a.arch,
                                            threads=a.threads, quiet=a.quiet,
-                                           scene_source=_scene_source(a.scene), attach=attach))
+                                           scene_source=_scene_source(a.scene), attach=attach,
+                                           allow_large=a.allow_large))
 
 
 def cmd_resume(a):
@@ -95,7 +103,9 @@ def cmd_report(a):
 def build_parser():
     from app.gui import add_gui_parser
     from app.recording import add_record_options
-    p = argparse.ArgumentParser(prog="isph", description="2D ISPH dam-break simulations on Taichi")
+    p = argparse.ArgumentParser(prog="isph", description="2D ISPH dam-break simulations on Taichi",
+                                epilog="--debug (anywhere): show the traceback behind a refused "
+                                "setting or a scene file that cannot be loaded")
     sub = p.add_subparsers(dest="cmd", required=True)
     r = sub.add_parser("run", help="run a scene headless into an output folder")
     r.add_argument("scene", help="scene name (isph scenes) or a path to a scene .py file")
@@ -106,6 +116,9 @@ def build_parser():
     r.add_argument("--arch", default="cpu", choices=["cpu", "cuda", "gpu", "vulkan"])
     r.add_argument("--threads", type=int, default=None, help="CPU threads (default: all)")
     r.add_argument("--quiet", action="store_true", help="no progress line")
+    r.add_argument("--allow-large", action="store_true",
+                   help="run even where the particle count's memory estimate exceeds 80 %% of "
+                   "this machine's available memory")
     add_record_options(r)
     r.set_defaults(fn=cmd_run)
     rs = sub.add_parser("resume", help="continue an interrupted run from its checkpoint",
@@ -140,10 +153,18 @@ def build_parser():
 
 
 def main(argv=None):
+    argv = list(sys.argv[1:] if argv is None else argv)
+    # --debug anywhere on the line: a refused setting or scene file shows its traceback too
+    debug = "--debug" in argv
+    argv = [x for x in argv if x != "--debug"]
     a = build_parser().parse_args(argv)
     try:
         return a.fn(a)
     except SettingError as e:
+        if debug:
+            import traceback
+            err = e.__cause__ or e
+            traceback.print_exception(type(err), err, err.__traceback__)
         print(f"isph: error: {e}", file=sys.stderr)
         return 2
     except FileExistsError as e:

@@ -247,6 +247,8 @@ def cmd_gui(a) -> int:
     from scenes import get_scene
     scene = get_scene(a.scene)
     s = scene.resolve(load_config(a.config), parse_sets(a.set))
+    from app.preflight import check_size
+    check_size(scene, s, allow_large=a.allow_large)     # before any window or field exists
     problem = display_problem()
     if problem:
         print(no_display_message(problem), file=sys.stderr)
@@ -292,5 +294,7 @@ def add_gui_parser(sub):
     g.add_argument("--paused", action="store_true", help="start paused")
     g.add_argument("--arch", default="cpu", choices=["cpu", "cuda", "gpu", "vulkan"])
     g.add_argument("--threads", type=int, default=None, help="CPU threads (default: all)")
+    g.add_argument("--allow-large", action="store_true",
+                   help="run even where the memory estimate exceeds 80 %% of what is available")
     g.set_defaults(fn=cmd_gui)
     return g

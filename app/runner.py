@@ -1,6 +1,7 @@
 """Run a scene headless into an output folder (the contract of the engine issue)."""
 from __future__ import annotations
 
+import errno
 import json
 import os
 import shutil
@@ -121,13 +122,39 @@ class Progress:
         self.stream.flush()
 
 
-def prepare_out_dir(out_dir: str, force: bool):
-    if os.path.exists(out_dir) and os.listdir(out_dir):
-        if not force:
-            raise FileExistsError(f"output folder {out_dir} already holds a run; "
-                                  f"use --force to overwrite it")
-        shutil.rmtree(out_dir)
-    os.makedirs(os.path.join(out_dir, "snapshots"), exist_ok=True)
+def prepare_out_dir(out_dir: str, force: bool, estimate: dict | None = None, s: dict | None = None):
+    """Create (or, with force, empty) the output folder and lock it for this run; refused
+    with a message naming the path where it cannot be created or written, where it already
+    holds a run (without force), or where another run holds its lock.  Returns the RunLock,
+    which the caller releases when the run ends."""
+    from app.preflight import LOCK_FILE, RunLock, check_writable, make_out_dir, output_bytes
+    make_out_dir(out_dir)
+    lock = RunLock(out_dir)
+    try:
+        held = [f for f in os.listdir(out_dir) if f != LOCK_FILE]
+        if held:
+            if not force:
+                raise FileExistsError(f"output folder {out_dir} already holds a run; "
+                                      f"use --force to overwrite it")
+            for f in held:
+                p = os.path.join(out_dir, f)
+                shutil.rmtree(p) if os.path.isdir(p) and not os.path.islink(p) else os.remove(p)
+        need = total = None
+        if estimate is not None and s is not None:
+            need, total = output_bytes(estimate["n"], s)
+        warning = check_writable(out_dir, need, total)
+        if warning:
+            print(warning, file=sys.stderr)
+        os.makedirs(os.path.join(out_dir, "snapshots"), exist_ok=True)
+    except BaseException:
+        lock.release()
+        raise
+    return lock
+
+
+class OutputError(RuntimeError):
+    """Writing the run's output failed (a full disk, an I/O error): the run stopped, its last
+    checkpoint intact."""
 
 
 class Interrupted(RuntimeError):
@@ -142,19 +169,29 @@ class Interrupted(RuntimeError):
 
 def run_scene(scene, s: dict, out_dir: str, force: bool = False, arch: str = "cpu",
               threads: int | None = None, quiet: bool = False, make_report: bool = True,
-              extra_callbacks=None, attach=(), scene_source: str | None = None) -> dict:
+              extra_callbacks=None, attach=(), scene_source: str | None = None,
+              allow_large: bool = False) -> dict:
     """Run `scene` with resolved settings `s` into out_dir; returns the summary dict.
+    Refused (SettingError) before anything is allocated where the settings would not fit in
+    this machine's memory (allow_large: try anyway), and before anything is written where
+    out_dir cannot be created or written or another run holds it.
     Raises BlowUp (after writing what the run had) if the run blew up, Interrupted (after
-    writing a checkpoint) on SIGINT/SIGTERM.
+    writing a checkpoint) on SIGINT/SIGTERM, OutputError (the last checkpoint intact) if
+    writing the output failed.
 
     extra_callbacks: {name: (fn(sim), schedule)} added to the Simulation.
     attach: callables attach(sim, scene, s, ps, out_dir), called once the standard writers
     are in place; each may add callbacks and finalizers (the recorder does).
     scene_source: what `isph resume` passes to get_scene (default the scene's name)."""
-    prepare_out_dir(out_dir, force)
-    return SceneRun(scene, s, out_dir, arch=arch, threads=threads, quiet=quiet,
-                    make_report=make_report, extra_callbacks=extra_callbacks, attach=attach,
-                    scene_source=scene_source).execute()
+    from app.preflight import check_size
+    estimate = check_size(scene, s, allow_large=allow_large)
+    lock = prepare_out_dir(out_dir, force, estimate, s)
+    try:
+        return SceneRun(scene, s, out_dir, arch=arch, threads=threads, quiet=quiet,
+                        make_report=make_report, extra_callbacks=extra_callbacks, attach=attach,
+                        scene_source=scene_source).execute()
+    finally:
+        lock.release()
 
 
 def resume_run(run_dir: str, t_end: float | None = None, arch: str = "cpu",
@@ -164,29 +201,77 @@ def resume_run(run_dir: str, t_end: float | None = None, arch: str = "cpu",
 
     from scenes import get_scene
     from scenes.base import SettingError
-    cfg_path, ck_path = os.path.join(run_dir, "config.yaml"), os.path.join(run_dir, CHECKPOINT)
+    from app.preflight import RunLock
+    cfg_path = os.path.join(run_dir, "config.yaml")
     if not os.path.exists(cfg_path):
         raise SettingError(f"{run_dir} holds no run (no config.yaml)")
-    if not os.path.exists(ck_path):
-        raise SettingError(f"{run_dir} holds no checkpoint ({CHECKPOINT}); it cannot be resumed")
-    with open(cfg_path) as f:
-        config = yaml.safe_load(f)
-    scene = get_scene(config.get("scene_source") or config["scene"])
-    s = scene.resolve(config["settings"], {} if t_end is None else {"t_end": t_end})
-    ck = load_checkpoint(ck_path)
-    if ck["solver"]["t"] >= s["t_end"] - 1e-12:
-        raise SettingError(f"the run in {run_dir} already reached t = {float(ck['solver']['t']):.6g} s "
-                           f"(t_end {s['t_end']:g} s); give a later --t-end to continue it")
-    return SceneRun(scene, s, run_dir, arch=arch, threads=threads, quiet=quiet, attach=attach,
-                    scene_source=config.get("scene_source"), checkpoint=ck,
-                    config=config).execute()
+    lock = RunLock(run_dir)
+    try:
+        with open(cfg_path) as f:
+            config = yaml.safe_load(f)
+        ck = load_newest_checkpoint(run_dir)
+        scene = get_scene(config.get("scene_source") or config["scene"])
+        s = scene.resolve(config["settings"], {} if t_end is None else {"t_end": t_end})
+        if ck["solver"]["t"] >= s["t_end"] - 1e-12:
+            raise SettingError(f"the run in {run_dir} already reached t = "
+                               f"{float(ck['solver']['t']):.6g} s (t_end {s['t_end']:g} s); "
+                               f"give a later --t-end to continue it")
+        return SceneRun(scene, s, run_dir, arch=arch, threads=threads, quiet=quiet,
+                        attach=attach, scene_source=config.get("scene_source"), checkpoint=ck,
+                        config=config).execute()
+    finally:
+        lock.release()
+
+
+CHECKPOINT_NEXT = "checkpoint.next.npz"    # the new one, complete, before the renames
+CHECKPOINT_PREV = "checkpoint.prev.npz"    # the one before the newest
+CHECKPOINT_KEYS = ("x", "v", "p", "alive", "t", "step_count", "last_accel", "last_vmax",
+                   "removed_total", "n")
+
+
+class CheckpointDamaged(ValueError):
+    """A checkpoint file that cannot be read back whole."""
 
 
 def load_checkpoint(path: str) -> dict:
-    with np.load(path, allow_pickle=False) as z:
-        meta = json.loads(str(z["meta"]))
-        solver = {k: z[k] for k in z.files if k != "meta"}
+    """A checkpoint file read whole (every array decompressed and its CRC checked);
+    CheckpointDamaged if it is truncated, corrupt or incomplete."""
+    try:
+        with np.load(path, allow_pickle=False) as z:
+            meta = json.loads(str(z["meta"]))
+            solver = {k: z[k] for k in z.files if k != "meta"}
+    except Exception as e:       # BadZipFile, zlib.error, EOFError, KeyError, ValueError
+        raise CheckpointDamaged(f"{type(e).__name__}: {e}") from e
+    missing = [k for k in CHECKPOINT_KEYS if k not in solver]
+    if missing or not isinstance(meta, dict) or "offsets" not in meta:
+        raise CheckpointDamaged(f"incomplete (missing {', '.join(missing) or 'its loop state'})")
     return {"meta": meta, "solver": solver}
+
+
+def load_newest_checkpoint(run_dir: str) -> dict:
+    """The newest checkpoint of a run that reads back whole: checkpoint.npz, else (a kill
+    between the renames) checkpoint.next.npz, else the one before, checkpoint.prev.npz,
+    with a warning that names the damaged file.  SettingError if none can be read."""
+    from scenes.base import SettingError
+    damaged = []
+    for name in (CHECKPOINT, CHECKPOINT_NEXT, CHECKPOINT_PREV):
+        path = os.path.join(run_dir, name)
+        if not os.path.exists(path):
+            continue
+        try:
+            ck = load_checkpoint(path)
+        except CheckpointDamaged as e:
+            damaged.append(f"{path} is damaged ({e})")
+            continue
+        for d in damaged:
+            print(f"isph: warning: {d}; resuming from {path} "
+                  f"(t = {float(ck['solver']['t']):.6g} s)", file=sys.stderr)
+        return ck
+    if not damaged:
+        raise SettingError(f"{run_dir} holds no checkpoint ({CHECKPOINT}); it cannot be resumed")
+    raise SettingError("; ".join(damaged) + ", and no earlier checkpoint reads back: the run "
+                       f"cannot be resumed. Its log, gauges and snapshots up to then are still "
+                       f"in {run_dir}; run the scene again with --force to start it afresh")
 
 
 class SceneRun:
@@ -212,6 +297,9 @@ class SceneRun:
         self.phase_totals = dict(checkpoint["meta"]["phase_totals"]) if checkpoint else {}
         self.cache = {"step": -1, "state": None}
         self.last_good = {"state": None, "t": 0.0}
+        self.checkpoint_t = float(checkpoint["solver"]["t"]) if checkpoint else None
+        self.checkpoint_step = None
+        self.loop_started = False
 
     # ------------------------------------------------------------ helpers
     def path(self, *p):
@@ -297,11 +385,21 @@ class SceneRun:
         """solver state + loop state + the size of every stream, written atomically."""
         for st in self.streams.values():
             st.flush()
+        if self.checkpoint_step == self.solver.step_count:
+            return       # this step's checkpoint is written: keep the one before it as it is
         meta = {"t": self.solver.t, "step": self.solver.step_count, "sim": sim.checkpoint_state(),
                 "offsets": {k: st.f.tell() for k, st in self.streams.items()},
                 "snap_count": self.snap_count, "profile_k": self.profile_k,
                 "phase_totals": self.phase_totals}
-        write_npz(self.path(CHECKPOINT), meta=np.array(json.dumps(meta)), **self.solver.checkpoint())
+        # the new checkpoint is written whole first (atomically); only then does the newest
+        # become the previous one and the new one the newest: a failed write (a full disk)
+        # leaves both as they were, a damaged newest falls back to the previous
+        write_npz(self.path(CHECKPOINT_NEXT), meta=np.array(json.dumps(meta)),
+                  **self.solver.checkpoint())
+        if os.path.exists(self.path(CHECKPOINT)):
+            os.replace(self.path(CHECKPOINT), self.path(CHECKPOINT_PREV))
+        os.replace(self.path(CHECKPOINT_NEXT), self.path(CHECKPOINT))
+        self.checkpoint_t, self.checkpoint_step = self.solver.t, self.solver.step_count
 
     # ------------------------------------------------------------ the run
     def _write_config(self, ps, used_arch):
@@ -327,6 +425,14 @@ class SceneRun:
                 os.remove(os.path.join(d, f))
 
     def execute(self) -> dict:
+        """The run; OutputError (one message, the last checkpoint intact) where writing any
+        of its files fails, before, during or after the time loop."""
+        try:
+            return self._execute()
+        except OSError as e:
+            self._stop_on_output_error(e, self.path(INCOMPLETE))
+
+    def _execute(self) -> dict:
         s, scene = self.s, self.scene
         marker = self.path(INCOMPLETE)
         with open(marker, "w") as f:
@@ -392,30 +498,58 @@ class SceneRun:
 
         self.stream("log", "log.csv", LOG_COLUMNS)     # there from the start, even if step 1 fails
         setup_s = time.perf_counter() - t_setup
-        error, interrupted = None, None
+        error, interrupted, output_error = None, None, None
         old_handlers = self._install_signal_handlers(sim)
+        self.loop_started = True
         try:
             sim.run()
             if sim.stop_requested:
                 interrupted = sim.stop_signal
         except BlowUp as e:
             error = str(e)
+        except OSError as e:       # a writer failed: a full disk, an I/O error
+            output_error = e
         finally:
             self._restore_signal_handlers(old_handlers)
-            if error is None:
+            if error is None and output_error is None:
                 try:
                     self.write_checkpoint(sim)   # interrupted or finished: a run can go on
-                except Exception as e:            # pragma: no cover - reported, not hidden
-                    print(f"isph: warning: checkpoint not written: {e}", file=sys.stderr)
+                except OSError as e:
+                    output_error = e
             for st in self.streams.values():
-                st.close()
+                try:
+                    st.close()
+                except OSError:
+                    pass
         progress(sim, force=True)
+        if output_error is not None:
+            self._stop_on_output_error(output_error, marker)
         if interrupted is not None:
             with open(marker, "w") as f:
                 f.write(f"this run was interrupted at t = {solver.t:.6g} s; continue it with "
                         f"`isph resume {self.out_dir}`\n")
             raise Interrupted(interrupted, solver.t, self.out_dir)
         return self._finish(sim, ps, error, setup_s, marker)
+
+    def _stop_on_output_error(self, e: OSError, marker: str):
+        """Writing failed: say what and where, and which checkpoint is intact."""
+        why = "the disk is full" if e.errno in (errno.ENOSPC, errno.EDQUOT) else \
+            (e.strerror or str(e))
+        what = getattr(e, "filename", None) or self.out_dir
+        if self.checkpoint_t is not None:
+            kept = (f"the last checkpoint ({os.path.join(self.out_dir, CHECKPOINT)}, "
+                    f"t = {self.checkpoint_t:.6g} s) is intact: free space and continue "
+                    f"with `isph resume {self.out_dir}`")
+        else:
+            kept = "no checkpoint had been written yet: free space and run it again with --force"
+        solver = getattr(self, "solver", None)
+        when = f" at t = {solver.t:.6g} s" if self.loop_started else " before the time loop"
+        try:
+            with open(marker, "w") as f:
+                f.write(f"this run stopped{when}: writing failed ({why})\n")
+        except OSError:
+            pass
+        raise OutputError(f"writing {what} failed{when} ({why}); {kept}")
 
     def _install_signal_handlers(self, sim):
         """SIGINT/SIGTERM: finish the current step, write a checkpoint, stop. A second

@@ -8,20 +8,10 @@ domain; a particle outside it (or NaN) has escaped, which stops the step.
 
 import math
 
-import numpy as np
 import taichi as ti
 
+from .capacity import neighbour_capacity
 from .state import ParticleState, SolverError, scalar_field
-
-
-def neighbour_capacity(r_list_over_dx: float, setting: int) -> int:
-    """The list's capacity: the setting, or 1.5 times a square lattice's count within
-    r_list if that is more (h = 2 l0 has 69 lattice neighbours within 4.6 l0: 64 would
-    overflow at once)."""
-    r = r_list_over_dx
-    k = np.arange(-int(r) - 1, int(r) + 2)
-    lattice = int(np.sum(k[:, None] ** 2 + k[None, :] ** 2 <= r * r))
-    return max(setting, int(math.ceil(1.5 * lattice)))
 
 
 @ti.data_oriented

@@ -20,6 +20,7 @@ that is not a compression of the fluid.
 
 import taichi as ti
 
+from .capacity import PPE_ROW_EXTRA
 from .neighbours import NeighbourGrid
 from .particles import DUMMY, FLUID, WALL
 from .sph_kernel import make_taichi_kernel_funcs
@@ -49,7 +50,7 @@ class PressurePoisson:
         self.alpha = scalar_field(fp, prm.density_relaxation)
         self.rho_lattice_val = lattice_density(prm.rho0, state.dx, state.h_val)
         self.rho_lattice = scalar_field(fp, self.rho_lattice_val)
-        self.max_row = grid.max_nbr + 48
+        self.max_row = grid.max_nbr + PPE_ROW_EXTRA
         self.row_count = ti.field(ti.i32, shape=n)
         self.row_col = ti.field(ti.i32, shape=(n, self.max_row))
         self.row_coef = ti.field(fp, shape=(n, self.max_row))

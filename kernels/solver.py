@@ -22,6 +22,7 @@ from dataclasses import dataclass, field
 import numpy as np
 import taichi as ti
 
+from .capacity import DEFAULT_MAX_NEIGHBOURS, DEFAULT_SKIN_OVER_DX
 from .corrector import PressureCorrector
 from .density import SummationDensity
 from .free_surface import FreeSurface
@@ -31,8 +32,8 @@ from .outlet import OpenEnd
 from .particles import FLUID, ParticleSet
 from .ppe import PressurePoisson
 from .shifting import ParticleShifting
-from .state import ParticleState, SolverError, lattice_density  # noqa: F401 (re-exported)
-from .viscosity import ViscousPredictor, wall_shear_factor  # noqa: F401 (re-exported)
+from .state import ParticleState, SolverError  # noqa: F401  (SolverError: the step's error type)
+from .viscosity import ViscousPredictor
 
 
 @dataclass
@@ -70,8 +71,8 @@ class SolverParams:
     shifting: float = 0.0           # A of particle shifting D = A h |u| dt (0: off; Lind: 2)
     wall_contact: float = 0.75    # in l0: closing speed removed within this of a wall (0: off)
     cg_preconditioner: str = "jacobi"     # "jacobi" or "none"
-    max_neighbours: int = 64      # capacity of a particle's neighbour list
-    skin_over_dx: float = 0.6     # Verlet skin of the neighbour list, in l0
+    max_neighbours: int = DEFAULT_MAX_NEIGHBOURS  # capacity of a particle's neighbour list
+    skin_over_dx: float = DEFAULT_SKIN_OVER_DX    # Verlet skin of the neighbour list, in l0
     negative_pressure: str = "keep"   # "keep" or "clip" (set p < 0 to 0 after the solve)
     precision: str = "f64"
 

@@ -2,6 +2,7 @@
 import importlib.util
 import inspect
 import os
+import traceback
 
 from scenes.base import Scene, SettingError
 
@@ -19,6 +20,22 @@ def _builtin():
     return found
 
 
+class SceneFileError(SettingError):
+    """A scene file whose import fails: the file, the error and its line in one message."""
+
+    def __init__(self, path, error):
+        where = ""
+        if isinstance(error, SyntaxError) and error.lineno:
+            where = f" (line {error.lineno})"
+        else:
+            frames = [f for f in traceback.extract_tb(error.__traceback__)
+                      if os.path.abspath(f.filename) == os.path.abspath(path)]
+            if frames:
+                where = f" (line {frames[-1].lineno})"
+        super().__init__(f"scene file {path} cannot be loaded: {type(error).__name__}: "
+                         f"{error}{where}; run with --debug for the traceback")
+
+
 def scene_names():
     return sorted(_builtin())
 
@@ -31,7 +48,10 @@ def get_scene(name_or_path: str) -> Scene:
     if name_or_path.endswith(".py") and os.path.isfile(name_or_path):
         spec = importlib.util.spec_from_file_location("user_scene", name_or_path)
         mod = importlib.util.module_from_spec(spec)
-        spec.loader.exec_module(mod)
+        try:
+            spec.loader.exec_module(mod)
+        except (Exception, SystemExit) as e:
+            raise SceneFileError(name_or_path, e) from e
         classes = [c for _, c in inspect.getmembers(mod, inspect.isclass)
                    if issubclass(c, Scene) and c is not Scene and c.__module__ == mod.__name__]
         if len(classes) != 1:

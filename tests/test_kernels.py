@@ -57,7 +57,7 @@ def tank_solver(ti_debug):
 def test_taichi_summation_density_interior(tank_solver):
     # Law: rho_i = sum_j m_j W_ij equals rho0 (to the lattice's 2.4e-4) for an interior particle
     from kernels.particles import FLUID
-    from kernels.solver import lattice_density
+    from kernels.state import lattice_density
     sol = tank_solver
     sol.build_neighbours(sol.x)
     sol.summation_density(sol.x, sol.rho)
