@@ -18,8 +18,11 @@ def save_figure(fig, path):
     atomic_write_bytes(path, buf.getvalue())
 
 
-def plot_pressure(state, path, title="", outlines=(), field="p", xlim=None, ylim=None):
-    """Particles coloured by pressure [Pa] with a colour bar; walls grey, dummies light."""
+def plot_pressure(state, path, title="", outlines=(), field="p", xlim=None, ylim=None,
+                  vrange=None):
+    """Particles coloured by pressure [Pa] with a colour bar; walls grey, dummies light.
+    vrange (lo, hi): a fixed scale on a diverging map (tension in blue); None: the 1st..99th
+    percentile of this state."""
     x, kind, alive = state["x"], state["kind"], state["alive"] == 1
     fl = (kind == 0) & alive
     span = np.ptp(x[:, 0]) / max(np.ptp(x[:, 1]), 1e-9)
@@ -29,8 +32,12 @@ def plot_pressure(state, path, title="", outlines=(), field="p", xlim=None, ylim
     vals = state[field][fl]
     # colour range from the 1st to the 99th percentile: a few outliers (a pressure spike
     # at an impact) would otherwise wash out the field; the colour bar says so
-    lo, hi = (np.percentile(vals, [1, 99]) if len(vals) else (0.0, 1.0))
-    sc = ax.scatter(x[fl, 0], x[fl, 1], s=3, c=vals, cmap="viridis", lw=0,
+    cmap = "viridis"
+    if vrange is not None:
+        (lo, hi), cmap = vrange, "RdBu_r"
+    else:
+        lo, hi = (np.percentile(vals, [1, 99]) if len(vals) else (0.0, 1.0))
+    sc = ax.scatter(x[fl, 0], x[fl, 1], s=3, c=vals, cmap=cmap, lw=0,
                     vmin=lo, vmax=max(hi, lo + 1e-12))
     cb = fig.colorbar(sc, ax=ax, extend="both")
     cb.set_label("pressure [Pa]" if field == "p" else field)
@@ -44,5 +51,23 @@ def plot_pressure(state, path, title="", outlines=(), field="p", xlim=None, ylim
         ax.set_xlim(*xlim)
     if ylim:
         ax.set_ylim(*ylim)
+    ax.set_title(title)
+    save_figure(fig, path)
+
+
+def plot_pressure_probes(table: dict, path: str, title: str = "", points=None):
+    """The pressure [Pa] at each probe of pressures.csv against time, one line a probe."""
+    fig, ax = plt.subplots(figsize=(9, 3.6))
+    t = np.asarray(table.get("t", []))
+    for name in [k for k in table if k != "t"]:
+        lab = name
+        if points and name in points:
+            lab += f" ({points[name][0]:g}, {points[name][1]:g}) m"
+        ax.plot(t, table[name], lw=1.0, label=lab)
+    ax.axhline(0.0, color="0.5", lw=0.6)
+    ax.set_xlabel("t [s]")
+    ax.set_ylabel("pressure [Pa]")
+    ax.grid(alpha=0.3)
+    ax.legend(fontsize=8)
     ax.set_title(title)
     save_figure(fig, path)

@@ -112,7 +112,8 @@ class Renderer:
     bounds: the world rectangle shown; outlines: solid boundary polylines; gauges:
     {name: x} marked by ticks."""
 
-    def __init__(self, bounds, res, dx: float, outlines=(), gauges=None, hud_lines: int = 3):
+    def __init__(self, bounds, res, dx: float, outlines=(), gauges=None, hud_lines: int = 3,
+                 pressure_range=None):
         self.bounds = tuple(float(b) for b in bounds)
         self.res = (int(res[0]), int(res[1]))
         self.dx = float(dx)
@@ -120,6 +121,10 @@ class Renderer:
         self.gauges = dict(gauges or {})
         self.hud_lines = hud_lines
         self.lut = _colormap_lut()
+        # a fixed, symmetric pressure scale (lo, hi) on a diverging map, so that tension
+        # shows in blue; None: each frame's 1st..99th percentile on viridis
+        self.pressure_range = pressure_range
+        self.lut_diverging = _colormap_lut("RdBu_r")
         w, h = self.res
         xmin, xmax, ymin, ymax = self.bounds
         # the plot area in pixels (origin bottom-left, as ti.GUI's unit coordinates)
@@ -138,7 +143,7 @@ class Renderer:
         bounds = scene_bounds(ps)
         res = res or fit_size(bounds, width=width, hud_lines=hud_lines)
         return cls(bounds, res, ps.dx, outlines=ps.outlines, gauges=scene.gauges(s),
-                   hud_lines=hud_lines)
+                   hud_lines=hud_lines, pressure_range=scene.pressure_colour_range(s))
 
     # ------------------------------------------------------------- coordinates
     def to_unit(self, xy) -> np.ndarray:
@@ -158,7 +163,7 @@ class Renderer:
 
     # ------------------------------------------------------------- colours
     def colors(self, state: dict, field: str) -> tuple:
-        """(colour per particle, legend): legend is ('continuous', label, lo, hi) or
+        """(colour per particle, legend): legend is ('continuous', label, lo, hi, lut) or
         ('categorical', [(colour, label), ...])."""
         if field not in COLOR_FIELDS:
             raise ValueError(f"colour field must be one of {', '.join(COLOR_FIELDS)}, got {field!r}")
@@ -180,16 +185,20 @@ class Renderer:
         else:
             vals = np.linalg.norm(np.asarray(state["v"], dtype=float), axis=1)
         fv = vals[fl & np.isfinite(vals)]
-        if len(fv):
+        lut = self.lut
+        if field == "pressure" and self.pressure_range is not None:
+            lo, hi = self.pressure_range
+            lut = self.lut_diverging
+        elif len(fv):
             # 1st..99th percentile (like final.png): one spike would wash out the field
             lo, hi = np.percentile(fv, [1, 99]) if field == "pressure" else (0.0, np.percentile(fv, 99))
         else:
             lo, hi = 0.0, 1.0
         hi = max(hi, lo + 1e-9)
         idx = np.clip((vals[fl] - lo) / (hi - lo), 0.0, 1.0)
-        idx = np.nan_to_num(idx * (len(self.lut) - 1)).astype(np.int64)
-        col[fl] = self.lut[idx]
-        return col, ("continuous", label, float(lo), float(hi))
+        idx = np.nan_to_num(idx * (len(lut) - 1)).astype(np.int64)
+        col[fl] = lut[idx]
+        return col, ("continuous", label, float(lo), float(hi), lut)
 
     # ------------------------------------------------------------- drawing
     def draw(self, gui, state: dict, field: str = "pressure", hud=(), message: str | None = None):
@@ -243,11 +252,11 @@ class Renderer:
         top = 1.0 - (self.hud_lines * HUD_LINE_PX + 2 * MARGIN_PX + 24) / h
         bottom = 2 * MARGIN_PX / h
         if legend[0] == "continuous":
-            _, label, lo, hi = legend
+            _, label, lo, hi, lut = legend
             n = 64
             bar_w = 18 / w
             ys = np.linspace(bottom, top, n + 1)
-            cols = self.lut[np.linspace(0, len(self.lut) - 1, n).astype(np.int64)]
+            cols = lut[np.linspace(0, len(lut) - 1, n).astype(np.int64)]
             a = np.column_stack([np.full(n, x0), ys[:-1]])
             b = np.column_stack([np.full(n, x0 + bar_w), ys[:-1]])
             c = np.column_stack([np.full(n, x0 + bar_w), ys[1:]])

@@ -8,7 +8,7 @@ from __future__ import annotations
 import os
 
 from app.output import atomic_write_text
-from app.plots import plot_pressure, plt, save_figure
+from app.plots import plot_pressure, plot_pressure_probes, plt, save_figure
 
 
 class ReportContext:
@@ -34,4 +34,9 @@ class ReportContext:
     def plot_pressure(self, state: dict, name: str, **kw) -> str:
         """Particles coloured by pressure (app.plots.plot_pressure) into `name`."""
         plot_pressure(state, self.path(name), **kw)
+        return name
+
+    def plot_pressure_probes(self, table: dict, name: str, **kw) -> str:
+        """Probe histories of pressures.csv (app.plots.plot_pressure_probes) into `name`."""
+        plot_pressure_probes(table, self.path(name), **kw)
         return name

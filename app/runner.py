@@ -14,6 +14,7 @@ import time
 import numpy as np
 
 from app.gauges import surface_elevation
+from app.pressure_field import probe_pressures, run_quality
 from app.report_context import ReportContext
 from app.output import CsvStream, read_csv, snapshot_arrays, write_json, write_npz, write_yaml
 from app.simulation import BlowUp, IterationInterval, Simulation, TimeInterval, WallInterval
@@ -369,6 +370,11 @@ class SceneRun:
             self.stream("probes", "probes.csv", ["t"] + list(vals)).write(
                 {"t": self.solver.t, **vals})
 
+    def write_pressures(self, sim):
+        vals = probe_pressures(self.pressure_points, self.current_state(), self.h)
+        self.stream("pressures", "pressures.csv", ["t"] + list(self.pressure_points)).write(
+            {"t": self.solver.t, **vals})
+
     def write_profiles(self, sim):
         s, solver = self.s, self.solver
         while self.profile_k < len(self.ptimes) and solver.t + 1e-12 >= self.ptimes[self.profile_k]:
@@ -469,6 +475,9 @@ class SceneRun:
         if self.gauges:
             sim.add_callback("gauges", self.write_gauges, TimeInterval(s["gauge_interval"]))
         sim.add_callback("probes", self.write_probes, TimeInterval(s["gauge_interval"]))
+        self.pressure_points = scene.pressure_probes(s)
+        if self.pressure_points:
+            sim.add_callback("pressures", self.write_pressures, TimeInterval(s["gauge_interval"]))
         self.ptimes = sorted(scene.profile_times(s))
         self.pxs = np.asarray(scene.profile_x(s), dtype=float)
         if self.ptimes and len(self.pxs):
@@ -488,7 +497,8 @@ class SceneRun:
             sim.restore_state(self.ck["meta"]["sim"])
             # the streams the checkpoint knew are cut back now, before anything is appended
             for key, fname in (("log", "log.csv"), ("gauges", "gauges.csv"),
-                               ("probes", "probes.csv"), ("profiles", "profiles.csv")):
+                               ("probes", "probes.csv"), ("profiles", "profiles.csv"),
+                               ("pressures", "pressures.csv")):
                 if key in self.offsets and os.path.exists(self.path(fname)):
                     with open(self.path(fname)) as f:
                         cols = f.readline().strip().split(",")
@@ -598,6 +608,13 @@ class SceneRun:
             "phase_time_per_step_ms": {k: 1e3 * v / max(steps, 1)
                                        for k, v in self.phase_totals.items()},
         }
+        H = scene.pressure_depth(s)
+        snaps = run.snapshot_files()
+        if H and snaps:
+            # the pressure field's quality over the snapshots (app/pressure_field.py), in
+            # units of rho0 g H
+            summary["pressure_field"] = run_quality([load_snapshot(f) for f in snaps],
+                                                    s["dx"], 1000.0 * 9.81 * H)
         if not error:
             try:
                 summary["metrics"] = scene.metrics(s, run)
@@ -606,10 +623,16 @@ class SceneRun:
         write_json(self.path("summary.json"), summary)
         if final is not None:
             try:
-                from app.plots import plot_pressure
+                from app.plots import plot_pressure, plot_pressure_probes
                 plot_pressure(final, self.path("final.png"),
                               title=f"{scene.name}: t = {final_t:.3f} s"
-                              + (" (last good state)" if error else ""), outlines=ps.outlines)
+                              + (" (last good state)" if error else ""), outlines=ps.outlines,
+                              vrange=scene.pressure_colour_range(s))
+                if os.path.exists(self.path("pressures.csv")):
+                    plot_pressure_probes(read_csv(self.path("pressures.csv")),
+                                         self.path("pressures.png"), title=f"{scene.name}: "
+                                         f"pressure probes (dx = {s['dx']:g} m)",
+                                         points=self.pressure_points)
             except Exception as e:
                 summary["plot_error"] = str(e)
         if self.make_report and not error:

@@ -32,7 +32,7 @@ class PressureCorrector:
         self.trapezoid = 1 if prm.position_update == "trapezoid" else 0
         self.h, self.mass, self.rho0 = state.h, state.mass, state.rho0
         self.x, self.v, self.xs, self.vs = state.x, state.v, state.xs, state.vs
-        self.p, self.rho_star = state.p, state.rho_star
+        self.p, self.rho_star, self.acc = state.p, state.rho_star, state.acc
         self.kind, self.alive, self.free_surface = state.kind, state.alive, state.free_surface
         self.rho_of = state.rho_of
         self.nbr_count, self.nbr = grid.nbr_count, grid.nbr
@@ -122,6 +122,7 @@ class PressureCorrector:
                                     hit = 1
                 if hit == 1:
                     self.contacts[None] += 1
+                self.acc[i] = (vnew - self.v[i]) / dt     # for the free-surface pressure
                 if trapezoid == 1 and hit == 0:     # eq. 19 as printed
                     self.x[i] = self.x[i] + 0.5 * (vnew + self.v[i]) * dt
                 else:                  # r* + du** dt: the positions the PPE made density-invariant

@@ -4,6 +4,14 @@ A fluid particle is free surface (Dirichlet p = 0) where its predicted density r
 beta rho0 (the paper's test, beta = 0.97), optionally also where the divergence of position
 falls below a threshold.  A wall particle carries an unknown while fluid lies within 2h of
 it and its own density shows no cut support (a wall at the waterline is free surface too).
+
+The Dirichlet value of a free-surface particle (`free_surface_pressure`): "zero" (the paper)
+puts p = 0 at the particle's centre, half a spacing inside the water, which under-presses a
+tank at rest by rho0 g dx/2 everywhere; "extrapolated" puts p = 0 where the water ends, a
+distance delta = dx/2 outward along the surface normal n = -grad C/|grad C|, by a first-order
+extrapolation with the gradient the momentum equation gives, grad p = rho0 (g - a):
+p_i = max(0, -delta rho0 n.(g - a_i)), a_i the particle's acceleration over the last step
+(rho0 g dx/2 at rest, 0 in free fall, never a tension).
 """
 
 import taichi as ti
@@ -33,6 +41,37 @@ class FreeSurface:
         self.fs_divr = scalar_field(fp, prm.fs_position_divergence or 0.0)
         self.wet_by_surface = scalar_field(ti.i32, 1 if prm.wall_wet_by_surface else 0)
         self.n_fs = ti.field(ti.i32, shape=())
+        self.extrapolate = 1 if prm.free_surface_pressure == "extrapolated" else 0
+        self.gravity, self.dx_f = state.gravity, state.dx_f
+        self.acc, self.p_known = state.acc, state.p_known
+
+    def dirichlet_values(self):
+        """The pressure of the free-surface particles (after classify); nothing to do for
+        "zero", whose values stay 0."""
+        if self.extrapolate:
+            self._extrapolated_surface_pressure()
+
+    @ti.kernel
+    def _extrapolated_surface_pressure(self):
+        """p_i = max(0, -delta rho0 n.(g - a_i)) on free-surface fluid, delta = dx/2,
+        n = -grad C / |grad C|, grad C = sum_j V_j grad_i W_ij at r*; 0 elsewhere."""
+        h, rho0 = self.h[None], self.rho0[None]
+        vol = self.mass[None] / rho0
+        g = ti.Vector([0.0, -self.gravity[None]])
+        delta = 0.5 * self.dx_f[None]
+        for i in range(self.N):
+            self.p_known[i] = 0.0
+            if self.free_surface[i] == 1:
+                gc = ti.Vector([0.0, 0.0])
+                for k in range(self.nbr_count[i]):
+                    j = self.nbr[i, k]
+                    rij = self.xs[i] - self.xs[j]
+                    r = rij.norm()
+                    if r < 2.0 * h and r > 0.0 and self.alive[j] == 1:
+                        gc += vol * dwdr_cubic(r, h) / r * rij
+                if gc.norm() > 0.0:
+                    n = -gc / gc.norm()
+                    self.p_known[i] = ti.max(0.0, -delta * rho0 * n.dot(g - self.acc[i]))
 
     @ti.kernel
     def classify(self):

@@ -24,7 +24,7 @@ class ConjugateGradient:
                  batch: int = 8):
         fp = state.fp
         n = self.N = state.N
-        self.p, self.unknown = state.p, state.unknown
+        self.p, self.unknown, self.p_known = state.p, state.unknown, state.p_known
         self.diag, self.rhs = ppe.diag, ppe.rhs
         self.row_apply = ppe.row_apply
         sca = lambda: ti.field(fp, shape=n)  # noqa: E731
@@ -56,9 +56,17 @@ class ConjugateGradient:
         return acc
 
     @ti.kernel
-    def _zero_knowns(self):
+    def _set_knowns(self):
+        """Particles without an unknown take their Dirichlet value (0 but on an
+        extrapolated free surface)."""
         for i in range(self.N):
             if self.unknown[i] == 0:
+                self.p[i] = self.p_known[i]
+
+    @ti.kernel
+    def _zero_unknowns(self):
+        for i in range(self.N):
+            if self.unknown[i] == 1:
                 self.p[i] = 0.0
 
     @ti.kernel
@@ -148,10 +156,10 @@ class ConjugateGradient:
     def solve(self, tol: float, max_iter: int):
         """Conjugate gradients on A p = b, warm-started from the current p.
         Returns (iterations, relative residual |r|/|b|, converged)."""
-        self._zero_knowns()
+        self._set_knowns()
         bb = self._dot_rhs()
         if bb == 0.0:
-            self.p.fill(0.0)
+            self._zero_unknowns()
             return 0, 0.0, True
         self._matvec(self.p, self.cg_q)
         self._cg_start()

@@ -48,6 +48,12 @@ class PressurePoisson:
         self.nbr_count, self.nbr = grid.nbr_count, grid.nbr
 
         self.alpha = scalar_field(fp, prm.density_relaxation)
+
+        # "density": eq. 17's rho* - rho_t; "divergence": -rho0 dt div u* (see assemble_rows)
+        self.divergence_source = 1 if prm.ppe_source == "divergence" else 0
+        # Dirichlet values other than 0 (an extrapolated free surface) enter the rows
+        self.nonzero_dirichlet = 1 if prm.free_surface_pressure == "extrapolated" else 0
+        self.p_known, self.vs = state.p_known, state.vs
         self.rho_lattice_val = lattice_density(prm.rho0, state.dx, state.h_val)
         self.rho_lattice = scalar_field(fp, self.rho_lattice_val)
         self.max_row = grid.max_nbr + PPE_ROW_EXTRA
@@ -62,8 +68,8 @@ class PressurePoisson:
     def assemble(self, dt: float):
         """The rows for this step (needs rho, rho*, the classification, the list at r*)."""
         self.compress_dummies()
-        self.assemble_rows(dt)
-        self.contract_dummies()
+        self.assemble_rows(dt, self.divergence_source, self.nonzero_dirichlet)
+        self.contract_dummies(self.nonzero_dirichlet)
         if self.overflow[None]:
             self.overflow[None] = 0
             raise SolverError(f"PPE row overflow (more than {self.max_row} entries)")
@@ -94,9 +100,28 @@ class PressurePoisson:
                             w_cubic((self.x[i] - self.x[j]).norm(), h)
                         self.dummy_compression[self.wall_of[j]] += m * dw
 
+    @ti.func
+    def velocity_divergence(self, i):
+        """div u*_i = sum_j V_j (u*_j - u*_i).grad_i W_ij at r* (walls and dummies at rest):
+        the difference form, exact (0) for a uniform field even where the support is cut."""
+        h = self.h[None]
+        d = 0.0
+        for k in range(self.nbr_count[i]):
+            j = self.nbr[i, k]
+            rij = self.xs[i] - self.xs[j]
+            r = rij.norm()
+            if r < 2.0 * h and r > 0.0 and self.alive[j] == 1:
+                uj = ti.Vector([0.0, 0.0])
+                if self.kind[j] == FLUID:
+                    uj = self.vs[j]
+                d += (self.mass[None] / self.rho_of(j, self.rho)) * \
+                    (uj - self.vs[i]).dot(dwdr_cubic(r, h) / r * rij)
+        return d
+
     @ti.kernel
-    def assemble_rows(self, dt: ti.f64):
-        """PPE rows: diag_i p_i - sum_col coef p_col = rhs_i."""
+    def assemble_rows(self, dt: ti.f64, divergence: ti.i32, dirichlet: ti.i32):
+        """PPE rows: diag_i p_i - sum_col coef p_col = rhs_i.  A neighbour without an
+        unknown moves to the right-hand side with its Dirichlet value (with `dirichlet`)."""
         h, rho0 = self.h[None], self.rho0[None]
         vol = self.mass[None] / rho0
         for i in range(self.N):
@@ -128,6 +153,8 @@ class PressurePoisson:
                             diag += a
                             if self.unknown[j] == 1:
                                 col = j
+                            elif dirichlet == 1:
+                                rhs += a * self.p_known[j]
                         if col >= 0:
                             if cnt < self.max_row:
                                 self.row_col[i, cnt] = col
@@ -146,7 +173,15 @@ class PressurePoisson:
                 err = self.rho[i] - self.rho_lattice[None]
                 if near_fs == 1 or self.kind[i] == WALL:
                     err = ti.max(err, 0.0)
-                src = ((self.rho_star[i] - self.rho[i]) + self.dummy_compression[i] +
+                # this step's compression: rho* - rho_t by summation (eq. 17), or from the
+                # velocity divergence, -rho0 dt div u* (a divergence-free projection with a
+                # density-error correction, Hu & Adams 2007; Asai et al. 2012): the summation
+                # difference carries the kernel's sampling noise of two particle
+                # configurations, the divergence only the velocity's
+                comp = self.rho_star[i] - self.rho[i]
+                if divergence == 1 and self.kind[i] == FLUID:
+                    comp = -rho0 * dt * self.velocity_divergence(i)
+                src = (comp + self.dummy_compression[i] +
                        self.alpha[None] * err) / (rho0 * dt * dt)
                 if self.kind[i] == WALL:
                     src = ti.max(src, 0.0)      # a wall pushes, it never pulls
@@ -155,7 +190,7 @@ class PressurePoisson:
                 self.rhs[i] = rhs + vol * src
 
     @ti.kernel
-    def contract_dummies(self):
+    def contract_dummies(self, dirichlet: ti.i32):
         """Rows of wall particles gain the edges of their dummies (Galerkin elimination of
         p_d = p_w(d) + c_d from the quadratic form 1/2 sum_edges A_e (P_a - P_b)^2).
         For an edge (i, d), row w = w(d) gets A (p_w + c_d - P_i), where P_i is p_i for an
@@ -177,6 +212,8 @@ class PressurePoisson:
                                 ci = self.c_dummy[i]
                         elif self.unknown[i] == 1:
                             u = i
+                        elif dirichlet == 1:
+                            ci = self.p_known[i]
                         if self.unknown[w] == 1 and r < 2.0 * h and w != i and u != w and \
                                 not (self.kind[i] == DUMMY and self.wall_of[i] == w):
                             a = self.ppe_coef(i, j, r)

@@ -63,6 +63,12 @@ class SolverParams:
     fixed_dt_check: str = "cut"   # a fixed dt above dt_limit(): "cut" to it, or "stop"
     fs_position_divergence: "float | None" = None  # also free surface where div r < this
     density_relaxation: float = 1.0   # alpha of the PPE source; 1 = paper's eq. 17
+    # this step's compression in the PPE source: "density" (eq. 17: rho* - rho_t by
+    # summation) or "divergence" (-rho0 dt div u*, Hu & Adams 2007 / Asai et al. 2012)
+    ppe_source: str = "density"
+    # free-surface Dirichlet value: "zero" (p = 0 at the particle, the paper) or
+    # "extrapolated" (p = 0 where the water ends, dx/2 outward)
+    free_surface_pressure: str = "zero"
     # "symmetric" (paper, eq. 7), "corrected" (B^-1 sum V (p_j - p_i) grad W everywhere) or
     # "hybrid": symmetric, except corrected on free-surface particles
     pressure_gradient: str = "hybrid"
@@ -205,8 +211,9 @@ class ISPHSolver:
         self.predictor.predict(dt)
 
     def classify(self):
-        """Step 4: the free surface and the unknowns."""
+        """Step 4: the free surface, the unknowns and the free surface's Dirichlet values."""
         self.surface.classify()
+        self.surface.dirichlet_values()
 
     def assemble_ppe(self, dt: float):
         """Step 5: the PPE rows (eq. 17)."""

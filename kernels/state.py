@@ -65,6 +65,8 @@ class ParticleState:
         self.alive = ti.field(ti.i32, shape=n)     # 0 once a particle left through the outlet
         self.free_surface = ti.field(ti.i32, shape=n)
         self.unknown = ti.field(ti.i32, shape=n)   # carries a PPE unknown
+        self.p_known = sca()     # the pressure of a particle without an unknown (Dirichlet)
+        self.acc = vec()         # each fluid particle's acceleration over the last step
 
     def load(self, ps: ParticleSet):
         """Copy a particle set into the fields (also used to restart)."""
@@ -86,6 +88,8 @@ class ParticleState:
         self.rho_star.fill(self.rho0_val)
         self.free_surface.fill(0)
         self.unknown.fill(0)
+        self.p_known.fill(0.0)
+        self.acc.fill(0.0)
 
     @ti.func
     def rho_of(self, j, rho_field: ti.template()):

@@ -39,7 +39,8 @@ def _yaml_float(v):
 class Spec:
     """One setting: its type, range and meaning.
 
-    kind: 'float', 'int', 'str', 'bool', 'floats' (a list of numbers)."""
+    kind: 'float', 'int', 'str', 'bool', 'floats' (a list of numbers), 'points' (a mapping
+    of names to [x, y])."""
 
     def __init__(self, kind, help, min=None, max=None, choices=None, nullable=False,
                  exclusive_min=False):
@@ -90,6 +91,23 @@ class Spec:
             v = [float(x) for x in v]
             for x in v:
                 self._range(name, x)
+        elif self.kind == "points":
+            if not isinstance(v, dict):
+                raise SettingError(f"setting '{name}' must be a mapping of names to [x, y], "
+                                   f"got {v!r} (e.g. {{bed: [0.1, 0.01]}})")
+            out = {}
+            for k, xy in v.items():
+                if isinstance(xy, (list, tuple)):
+                    xy = [_yaml_float(c) for c in xy]
+                if not (isinstance(xy, (list, tuple)) and len(xy) == 2 and
+                        all(_is_number(c) and math.isfinite(float(c)) for c in xy)):
+                    raise SettingError(f"setting '{name}': point {k!r} must be [x, y] (two "
+                                       f"finite numbers, m), got {xy!r}")
+                if not str(k) or "," in str(k):
+                    raise SettingError(f"setting '{name}': {k!r} is not a usable name "
+                                       f"(non-empty, no commas)")
+                out[str(k)] = [float(xy[0]), float(xy[1])]
+            v = out
         return v
 
     def _range(self, name, v):
@@ -128,6 +146,15 @@ ENGINE_SETTINGS = {
         min=0.0, max=2.0, nullable=True),
     "density_relaxation": Spec("float", "alpha of the PPE source: 1 is eq. 17 exactly",
                                min=0.0, max=1.0),
+    "ppe_source": Spec("str", "this step's compression in the PPE source: density (eq. 17, "
+                       "rho* - rho_t by summation) or divergence (-rho0 dt div u*)",
+                       choices=["density", "divergence"]),
+    "free_surface_pressure": Spec("str", "Dirichlet value on free-surface particles: zero "
+                                  "(the paper, p = 0 at the particle) or extrapolated (p = 0 "
+                                  "dx/2 outward, where the water ends)",
+                                  choices=["zero", "extrapolated"]),
+    "negative_pressure": Spec("str", "after the solve: keep a negative pressure, or clip it "
+                              "to 0 (water holds no tension)", choices=["keep", "clip"]),
     "pressure_gradient": Spec("str", "pressure gradient form",
                               choices=["symmetric", "corrected", "hybrid"]),
     "position_update": Spec("str", "eq. 19 trapezoid or the projected positions",
@@ -163,6 +190,16 @@ ENGINE_SETTINGS = {
                            choices=["cut", "stop"]),
     "checkpoint_wall_s": Spec("float", "wall-clock seconds between checkpoints (also written "
                               "at the end and on SIGINT/SIGTERM)", min=1.0, max=1e6),
+    "pressure_probes": Spec("points", "points {name: [x, y]} whose pressure (a Shepard "
+                            "average of the fluid within 2h) is written to pressures.csv "
+                            "every gauge_interval"),
+    "pressure_colour": Spec("str", "pressure colours of reports, the GUI and frames: "
+                            "symmetric (a fixed scale -P..P, tension in blue) or percentile "
+                            "(the 1st..99th percentile of each frame)",
+                            choices=["symmetric", "percentile"]),
+    "pressure_colour_max": Spec("float", "P of the symmetric pressure colours [Pa]; null: "
+                                "rho0 g H of the scene's deepest water", min=0.0,
+                                exclusive_min=True, nullable=True),
     "checkpoint_interval": Spec("float", "simulated seconds between checkpoints; null: by "
                                 "wall clock only", min=0.0, max=1e4, exclusive_min=True,
                                 nullable=True),
@@ -172,16 +209,19 @@ ENGINE_DEFAULTS = {
     "dx": 0.01, "h_over_dx": 1.2, "dt": None, "courant": 0.1, "viscous_coef": 0.1,
     "dt_max": 0.002, "surface_coef": 0.02, "cg_tol": 1e-4, "cg_max_iter": 2000, "beta": 0.97,
     "fs_position_divergence": None, "density_relaxation": 1.0, "pressure_gradient": "hybrid",
+    "ppe_source": "density", "free_surface_pressure": "zero", "negative_pressure": "keep",
     "position_update": "trapezoid", "nu": 1.0e-6,
     "turbulence": "none", "smagorinsky_cs": 0.12, "wall_shear": "no_slip", "wall_roughness": 0.0, "t_end": 1.0, "output_interval": 0.1,
     "gauge_interval": 0.01, "log_every": 1, "precision": "f64", "n_dummy": 2,
     "max_neighbours": 64, "wall_contact": 0.75, "cg_preconditioner": "jacobi",
     "shifting": 0.0, "checkpoint_wall_s": 300.0, "fixed_dt_check": "cut", "checkpoint_interval": None,
+    "pressure_probes": {}, "pressure_colour": "symmetric", "pressure_colour_max": None,
 }
 
 # the SolverParams fields the engine settings map to
 SOLVER_KEYS = ["h_over_dx", "dt", "courant", "viscous_coef", "dt_max", "surface_coef", "cg_tol", "cg_max_iter",
-               "beta", "fs_position_divergence", "density_relaxation", "pressure_gradient",
+               "beta", "fs_position_divergence", "density_relaxation", "ppe_source",
+               "free_surface_pressure", "negative_pressure", "pressure_gradient",
                "position_update", "nu", "turbulence", "smagorinsky_cs", "wall_shear", "wall_roughness", "precision", "max_neighbours", "wall_contact",
                "cg_preconditioner", "shifting", "fixed_dt_check"]
 
@@ -245,6 +285,58 @@ class Scene:
     def gravity_scale(self, s: dict) -> float | None:
         """A depth for T = t sqrt(g / depth) shown beside t; None if the scene has none."""
         return None
+
+    def pressure_depth(self, s: dict) -> float | None:
+        """H of the pressure scale rho0 g H (the deepest water at the start): the pressure
+        field's measures (tension share, local noise) are in its units; default the
+        gravity_scale depth."""
+        return self.gravity_scale(s)
+
+    def pressure_colour_range(self, s: dict):
+        """(lo, hi) [Pa] of pressure colours: -P..P with P the setting or rho0 g H
+        (pressure_colour symmetric), or None for each frame's 1st..99th percentile."""
+        if s.get("pressure_colour", "symmetric") != "symmetric":
+            return None
+        P = s.get("pressure_colour_max")
+        if P is None:
+            H = self.pressure_depth(s)
+            P = 1000.0 * 9.81 * H if H else None
+        return (-float(P), float(P)) if P else None
+
+    def pressure_probe_lines(self, s: dict, run) -> list:
+        """Markdown lines on the pressure probes of a run (pressures.csv, the figure
+        pressures.png the app draws): each probe's point, range and last value; [] if the
+        run has none."""
+        path = os.path.join(run.dir, "pressures.csv")
+        if not os.path.exists(path):
+            return []
+        d = read_csv_table(path)
+        names = [k for k in d if k != "t"]
+        if not names or not len(d.get("t", [])):
+            return []
+        pts = self.pressure_probes(s)
+        L = ["## Pressure probes", "",
+             "Shepard average of the fluid within 2h of each point, every gauge_interval "
+             "(pressures.csv).", "",
+             "| probe | x, y [m] | min [Pa] | max [Pa] | at the end [Pa] |", "|---|---|---|---|---|"]
+        for k in names:
+            v = np.asarray(d[k], dtype=float)
+            ok = np.isfinite(v)
+            xy = f"{pts[k][0]:g}, {pts[k][1]:g}" if k in pts else "-"
+            if ok.any():
+                L.append(f"| {k} | {xy} | {v[ok].min():.0f} | {v[ok].max():.0f} | "
+                         f"{v[ok][-1]:.0f} |")
+            else:
+                L.append(f"| {k} | {xy} | no water | | |")
+        L += ["", "![pressure probes](pressures.png)", ""]
+        return L
+
+    def pressure_probes(self, s: dict) -> dict:
+        """{name: (x, y)} of the points whose pressure the run records in pressures.csv
+        (a Shepard average of the fluid within 2h): the setting `pressure_probes` where a
+        scene has one, else none."""
+        pts = s.get("pressure_probes") or {}
+        return {str(k): (float(v[0]), float(v[1])) for k, v in pts.items()}
 
     def probes(self, s: dict, state: dict) -> dict:
         """Scalars sampled every gauge_interval (written to probes.csv)."""

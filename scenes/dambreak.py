@@ -81,6 +81,9 @@ class DamBreak(Scene):
     def gravity_scale(self, s):
         return s["column_width"] / 2.0     # T = t sqrt(2g/a) = t sqrt(g/(a/2))
 
+    def pressure_depth(self, s):
+        return s["column_height"]
+
     def probes(self, s, state):
         f = (state["kind"] == FLUID) & (state["alive"] == 1)
         x, y = state["x"][f, 0], state["x"][f, 1]

@@ -10,3 +10,5 @@ dx: 0.0028575             # a / 20
 t_end: 0.2                # s (T = t sqrt(2g/a) = 3.7)
 output_interval: 0.02
 gauge_interval: 0.002
+# pressure on the bed at the left wall (under the column) and at the far wall (the impact)
+pressure_probes: {left_wall_bed: [0.0015, 0.0015], far_wall_bed: [0.4557, 0.0015]}

@@ -5,3 +5,4 @@ tank_height: 0.6      # m, side wall height
 dx: 0.02
 t_end: 2.0
 output_interval: 0.5
+pressure_probes: {bed_middle: [0.3, 0.01]}   # hydrostatic: rho0 g (H - 0.01) = 3826 Pa

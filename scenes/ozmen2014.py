@@ -401,9 +401,14 @@ class Ozmen2014(Scene):
             kind, alive = st["kind"], st["alive"] == 1
             fl = (kind == FLUID) & alive
             fig, axes = plt.subplots(2, 1, figsize=(14, 7))
-            # the colour scale ends at the 99th percentile: one pressure spike would wash
-            # out the field
-            vmax = max(float(np.percentile(st["p"][fl], 99)) if fl.any() else 1.0, 1.0)
+            # a fixed symmetric scale (pressure_colour, default -rho0 g h0 .. rho0 g h0) on a
+            # diverging map shows tension in blue; "percentile": 0 .. the 99th percentile
+            rng = self.pressure_colour_range(s)
+            if rng is None:
+                vmax = max(float(np.percentile(st["p"][fl], 99)) if fl.any() else 1.0, 1.0)
+                rng, cmap = (0.0, vmax), "viridis"
+            else:
+                cmap = "RdBu_r"
             b = self.boundary(s)
             for ax, (xl, yl) in zip(axes, [((-s["reservoir_length"] - 0.1, end + 0.1),
                                              (-0.05, s["wall_height"] + 0.05)),
@@ -412,7 +417,7 @@ class Ozmen2014(Scene):
                 ax.scatter(st["x"][kind == 2, 0], st["x"][kind == 2, 1], s=1, c="0.8", lw=0)
                 ax.scatter(st["x"][kind == 1, 0], st["x"][kind == 1, 1], s=2, c="0.4", lw=0)
                 sc = ax.scatter(st["x"][fl, 0], st["x"][fl, 1], s=3, c=st["p"][fl],
-                                cmap="viridis", vmin=0.0, vmax=vmax, lw=0)
+                                cmap=cmap, vmin=rng[0], vmax=rng[1], lw=0)
                 ax.plot(b[:, 0], b[:, 1], "k-", lw=0.6)
                 ax.set_xlim(*xl)
                 ax.set_ylim(*yl)
@@ -496,6 +501,7 @@ class Ozmen2014(Scene):
             L.append(f"Snapshot at t = {snap_t:.3f} s (the paper's figure: t = {t_p:.2f} s, "
                      f"T = {PRESSURE_T}).")
             L += ["", "![pressure](pressure_T29.69.png)"]
+        L += [""] + self.pressure_probe_lines(s, run)
         out.write_text("report.md", "\n".join(L) + "\n")
         files.insert(0, "report.md")
         return files

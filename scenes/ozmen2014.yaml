@@ -18,3 +18,6 @@ wall_shear: log_law
 t_end: 9.5                # s (T = 59.5)
 output_interval: 0.25
 gauge_interval: 0.01
+# pressure on the hump's upstream face (midway up) and crest, half a spacing above the bed,
+# and on the reservoir's bed at the left wall
+pressure_probes: {hump_face: [1.75, 0.045], hump_crest: [2.0, 0.082], reservoir_bed: [-4.64, 0.007]}

@@ -505,7 +505,8 @@ class Sill(Scene):
                 part = {key: val[win] for key, val in st.items() if key != "t"}
                 fn = f"pressure_t{st['t']:05.2f}s.png"
                 out.plot_pressure(part, fn, title=f"sill: pressure at t = {st['t']:.2f} s",
-                                  outlines=[outline], xlim=(x0, x1), ylim=(-0.12, y1))
+                                  outlines=[outline], xlim=(x0, x1), ylim=(-0.12, y1),
+                                  vrange=self.pressure_colour_range(s))
                 files.append(fn)
                 pics.append(fn)
                 times.append(st["t"])
@@ -574,6 +575,7 @@ class Sill(Scene):
                 L.append("")
                 L.append(f"![pressure at t = {t:.2f} s]({fn})")
                 L.append("")
+        L += self.pressure_probe_lines(s, run)
         out.write_text("report.md", "\n".join(L))
         files.insert(0, "report.md")
         return files

@@ -16,3 +16,5 @@ dx: 0.025                 # 30 x 620 = 18,600 reservoir particles
 t_end: 40.0
 output_interval: 0.5
 gauge_interval: 0.02
+# pressure on the sill's upstream face (midway up) and at the foot of the downstream end wall
+pressure_probes: {sill_face: [27.0, 0.215], end_wall: [37.98, 0.02]}

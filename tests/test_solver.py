@@ -128,8 +128,8 @@ def assemble_ppe(sol, dt):
     sol.summation_density(sol.xs, sol.rho_star)
     sol.classify()
     sol.ppe.compress_dummies()
-    sol.ppe.assemble_rows(dt)
-    sol.ppe.contract_dummies()
+    sol.ppe.assemble_rows(dt, 0, 0)
+    sol.ppe.contract_dummies(0)
 
 
 def dense_matrix(sol):

@@ -1,0 +1,221 @@
+"""The pressure as an output: the field's quality measures, the probes, the symmetric
+colour scale, and the scheme's options for the PPE source and the free-surface value, each
+against its formula on a hand-built particle set."""
+import math
+import os
+
+import numpy as np
+import pytest
+
+from kernels.particles import DUMMY, FLUID
+from kernels.sph_kernel import dwdr_numpy, w_numpy
+
+G, RHO0 = 9.81, 1000.0
+
+
+def lattice_state(n=20, dx=0.01, p=None):
+    k = np.arange(n)
+    x = np.column_stack([a.ravel() for a in np.meshgrid(k * dx, k * dx)])
+    m = len(x)
+    return dict(x=x, p=np.zeros(m) if p is None else p(x), kind=np.full(m, FLUID),
+                alive=np.ones(m, int), free_surface=np.zeros(m, int), v=np.zeros_like(x))
+
+
+# ---------------------------------------------------------------- measures (numpy)
+def test_local_noise_of_a_linear_field_is_zero_in_the_interior():
+    # Law: the mean of a symmetric neighbourhood of a linear field is the centre value
+    from app.pressure_field import field_quality
+    st = lattice_state(p=lambda x: 500.0 + 3000.0 * x[:, 1] - 700.0 * x[:, 0])
+    x = st["x"]
+    edge = (x.min(1) < 0.025) | (x.max(1) > 0.165)     # cut neighbourhoods are not symmetric
+    st["free_surface"] = edge.astype(int)               # measured off the free surface only
+    q = field_quality(st, 0.01, 100.0)
+    assert q["local_noise"] < 1e-10 and q["tension_share"] == 0.0
+
+
+def test_local_noise_of_white_noise():
+    # Law: p_i - mean of n neighbours of i.i.d. noise of sd s has sd s sqrt(1 + 1/n)
+    from app.pressure_field import field_quality
+    rng = np.random.default_rng(1)
+    st = lattice_state(n=60, p=lambda x: rng.normal(0.0, 50.0, len(x)))
+    x = st["x"]
+    st["free_surface"] = ((x.min(1) < 0.025) | (x.max(1) > 0.565)).astype(int)
+    q = field_quality(st, 0.01, 100.0)
+    n = 12                                   # lattice points within 2 dx, the centre excluded
+    assert q["local_noise"] == pytest.approx(0.5 * math.sqrt(1 + 1 / n), rel=0.05)
+
+
+def test_tension_share_counts_below_minus_a_tenth():
+    from app.pressure_field import field_quality
+    st = lattice_state(n=10, p=lambda x: np.where(np.arange(len(x)) < 7, -20.0, 5.0))
+    q = field_quality(st, 0.01, 100.0)         # threshold -0.1 * 100 = -10 Pa
+    assert q["tension_share"] == pytest.approx(7 / 100)
+    assert q["min_p"] == pytest.approx(-0.2)
+
+
+def test_probe_is_the_shepard_average():
+    # Law: sum_j p_j W_j / sum_j W_j over the fluid within 2h; a linear field on a symmetric
+    # lattice is recovered at a lattice point, and no fluid gives NaN
+    from app.pressure_field import probe_pressures
+    st = lattice_state(p=lambda x: 1000.0 + 2000.0 * x[:, 1])
+    h = 0.012
+    got = probe_pressures({"a": (0.1, 0.1), "b": (0.104, 0.093), "dry": (5.0, 5.0)}, st, h)
+    assert got["a"] == pytest.approx(1200.0, rel=1e-12)
+    r = np.hypot(st["x"][:, 0] - 0.104, st["x"][:, 1] - 0.093)
+    w = w_numpy(r, h) * (r < 2 * h)
+    assert got["b"] == pytest.approx(float((w * st["p"]).sum() / w.sum()), rel=1e-12)
+    assert math.isnan(got["dry"])
+
+
+def test_pressure_probes_setting_is_checked():
+    from scenes import get_scene
+    from scenes.base import SettingError
+    sc = get_scene("hydrostatic")
+    assert sc.pressure_probes(sc.resolve({"pressure_probes": {"p1": [0.1, 0.02]}})) == \
+        {"p1": (0.1, 0.02)}
+    for bad in ([0.1, 0.2], {"p1": [0.1]}, {"p1": ["a", 1]}, {"a,b": [0, 0]}):
+        with pytest.raises(SettingError, match="pressure_probes"):
+            sc.resolve({"pressure_probes": bad})
+
+
+def test_symmetric_colours_put_zero_in_the_middle():
+    # -P, 0, +P map to the two ends and the middle of the diverging map; a pressure beyond P
+    # is clipped to the end, so tension always shows in blue
+    from app.render import Renderer
+    r = Renderer((0, 1, 0, 1), (200, 200), 0.01, pressure_range=(-1000.0, 1000.0))
+    st = dict(kind=np.zeros(4, int), p=np.array([-1000.0, 0.0, 1000.0, -5000.0]),
+              v=np.zeros((4, 2)), free_surface=np.zeros(4, int))
+    col, legend = r.colors(st, "pressure")
+    lut = r.lut_diverging
+    assert col[0] == lut[0] and col[2] == lut[-1] and col[3] == lut[0]
+    assert col[1] in (lut[len(lut) // 2 - 1], lut[len(lut) // 2])
+    assert legend[2:4] == (-1000.0, 1000.0)
+
+
+# ---------------------------------------------------------------- the scheme's options
+def tank_solver(**over):
+    from kernels.solver import ISPHSolver, SolverParams
+    from scenes.hydrostatic import Hydrostatic
+    sc = Hydrostatic()
+    s = sc.resolve({"dx": 0.04})
+    ps = sc.create_particles(s)
+    return ISPHSolver(ps, SolverParams(h_over_dx=s["h_over_dx"], **over)), s, ps
+
+
+def prepare_rows(sol, dt):
+    sol.build_neighbours(sol.x)
+    sol.summation_density(sol.x, sol.rho)
+    sol.predict(dt)
+    sol.summation_density(sol.xs, sol.rho_star)
+    sol.classify()
+    sol.assemble_ppe(dt)
+
+
+def test_extrapolated_surface_value_at_rest(ti_debug):
+    # Law: at rest (a = 0) a top-row particle of a tank takes p = rho0 g dx/2, the pressure
+    # half a spacing below the water's surface; the default keeps the paper's p = 0
+    sol, s, ps = tank_solver(free_surface_pressure="extrapolated")
+    prepare_rows(sol, 0.001)
+    fs = sol.free_surface.to_numpy() == 1
+    y = sol.xs.to_numpy()[:, 1]
+    top = fs & (ps.kind == FLUID) & (np.abs(y - y[ps.kind == FLUID].max()) < 1e-9)
+    xs = sol.xs.to_numpy()[:, 0]
+    mid = top & (xs > 4 * s["dx"]) & (xs < s["tank_length"] - 4 * s["dx"])
+    assert mid.sum() >= 5
+    pk = sol.particle_state.p_known.to_numpy()
+    # g dt^2 of predicted fall changes nothing at first order: the normal is vertical
+    assert np.allclose(pk[mid], RHO0 * G * 0.5 * s["dx"], rtol=1e-6)
+    assert np.all(pk[~fs] == 0.0)
+    ok = sol.solve_pressure(1e-10, 5000)[2]
+    assert ok and np.allclose(sol.p.to_numpy()[fs], pk[fs])      # Dirichlet values kept
+    sol0, _, _ = tank_solver()
+    prepare_rows(sol0, 0.001)
+    assert np.all(sol0.particle_state.p_known.to_numpy() == 0.0)
+
+
+def test_divergence_source_against_its_formula(ti_debug):
+    # Law: with ppe_source divergence a fluid row's right-hand side is
+    # V_i (-rho0 dt div u*_i + alpha err_i)/(rho0 dt^2) + its dummy constants, with
+    # div u*_i = sum_j V_j (u*_j - u*_i).grad_i W_ij (walls at rest), V_j = m / rho_j
+    dt, alpha = 0.002, 0.3
+    sol, s, ps = tank_solver(ppe_source="divergence", density_relaxation=alpha)
+    rng = np.random.default_rng(5)
+    v = np.zeros_like(ps.x)
+    f = ps.kind == FLUID
+    v[f] = rng.normal(0.0, 0.05, (f.sum(), 2))
+    sol.v.from_numpy(v)
+    prepare_rows(sol, dt)
+    xs, vs = sol.xs.to_numpy(), sol.vs.to_numpy()
+    rho, kind = sol.rho.to_numpy(), sol.kind.to_numpy()
+    unknown = sol.unknown.to_numpy() == 1
+    fs = sol.free_surface.to_numpy() == 1
+    h, m = sol.h_val, sol.mass_val
+    rho_lat = sol.ppe.rho_lattice_val
+    rhs = sol.ppe.rhs.to_numpy()
+    cnt, nbr = sol.grid.nbr_count.to_numpy(), sol.grid.nbr.to_numpy()
+    checked = 0
+    for i in np.flatnonzero(unknown & (kind == FLUID)):
+        js = nbr[i, :cnt[i]]
+        rij = xs[i] - xs[js]
+        r = np.linalg.norm(rij, axis=1)
+        near = (r < 2 * h) & (r > 0)
+        js, rij, r = js[near], rij[near], r[near]
+        if np.any(kind[js] == DUMMY) or np.any(fs[js] & (kind[js] == FLUID)):
+            continue                    # rows with dummy constants or a surface neighbour
+        rho_j = np.where(kind[js] == FLUID, rho[js], RHO0)
+        uj = np.where((kind[js] == FLUID)[:, None], vs[js], 0.0)
+        gw = (dwdr_numpy(r, h) / r)[:, None] * rij
+        div = np.sum((m / rho_j) * np.einsum("ij,ij->i", uj - vs[i], gw))
+        err = rho[i] - rho_lat
+        want = (m / RHO0) * (-RHO0 * dt * div + alpha * err) / (RHO0 * dt * dt)
+        assert rhs[i] == pytest.approx(want, rel=1e-9, abs=1e-9 * abs(want) + 1e-12)
+        checked += 1
+    assert checked > 20
+
+
+def test_density_source_is_the_default_and_unchanged(ti_debug):
+    # the paper's eq. 17 row: V_i ((rho* - rho_t) + alpha (rho_t - rho_lat)) / (rho0 dt^2)
+    dt = 0.002
+    sol, s, ps = tank_solver()
+    prepare_rows(sol, dt)
+    rho, rs = sol.rho.to_numpy(), sol.rho_star.to_numpy()
+    kind, unknown = sol.kind.to_numpy(), sol.unknown.to_numpy() == 1
+    rhs = sol.ppe.rhs.to_numpy()
+    cnt, nbr = sol.grid.nbr_count.to_numpy(), sol.grid.nbr.to_numpy()
+    fs = sol.free_surface.to_numpy() == 1
+    xs = sol.xs.to_numpy()
+    checked = 0
+    for i in np.flatnonzero(unknown & (kind == FLUID)):
+        js = nbr[i, :cnt[i]]
+        r = np.linalg.norm(xs[i] - xs[js], axis=1)
+        js = js[r < 2 * sol.h_val]
+        if np.any(kind[js] == DUMMY) or np.any(fs[js]):
+            continue
+        want = (sol.mass_val / RHO0) * ((rs[i] - rho[i]) + (rho[i] - sol.ppe.rho_lattice_val)) \
+            / (RHO0 * dt * dt)
+        assert rhs[i] == pytest.approx(want, rel=1e-9, abs=1e-6)
+        checked += 1
+    assert checked > 20
+
+
+def test_run_writes_pressure_probes_and_field_quality(tmp_path):
+    # a short tank at rest: pressures.csv has the probe, near rho0 g (H - y) at the bed;
+    # summary.json has the field's measures; the colours are symmetric by default
+    from app.runner import read_csv, run_scene
+    from scenes import get_scene
+    import json
+    sc = get_scene("hydrostatic")
+    s = sc.resolve({"dx": 0.04, "t_end": 0.2, "output_interval": 0.1, "gauge_interval": 0.05,
+                    "pressure_probes": {"bed": [0.3, 0.02]}})
+    out = str(tmp_path / "run")
+    run_scene(sc, s, out, force=True, quiet=True, threads=1)
+    d = read_csv(os.path.join(out, "pressures.csv"))
+    assert list(d) == ["t", "bed"] and len(d["t"]) >= 4
+    want = RHO0 * G * (0.4 - 0.02)
+    assert abs(d["bed"][-1] / want - 1.0) < 0.1
+    summ = json.load(open(os.path.join(out, "summary.json")))
+    pf = summ["pressure_field"]
+    assert pf["snapshots"] >= 2 and pf["pressure_scale_pa"] == pytest.approx(RHO0 * G * 0.4)
+    assert pf["max_tension_share"] == 0.0 and pf["mean_local_noise"] < 0.05
+    assert os.path.getsize(os.path.join(out, "pressures.png")) > 5000
+    assert sc.pressure_colour_range(s) == (-RHO0 * G * 0.4, RHO0 * G * 0.4)
