@@ -219,3 +219,23 @@ def test_run_writes_pressure_probes_and_field_quality(tmp_path):
     assert pf["max_tension_share"] == 0.0 and pf["mean_local_noise"] < 0.05
     assert os.path.getsize(os.path.join(out, "pressures.png")) > 5000
     assert sc.pressure_colour_range(s) == (-RHO0 * G * 0.4, RHO0 * G * 0.4)
+
+
+def test_relaxed_divergence_source_keeps_the_dam_break_pressure_clean(tmp_path):
+    # Bound: the Martin & Moyce column to t = 0.16 s (snapshots every 5 ms, one thread) with
+    # ppe_source divergence and density_relaxation 0.01: measured tension share 0.004 and
+    # local noise 0.026 mean / 0.065 largest (rho0 g H) over 0.2 s, against 0.57 and
+    # 0.17 / 0.38 with eq. 17's source (alpha = 1); bounds with a margin
+    from app.runner import run_scene
+    from scenes import get_scene
+    import json
+    sc = get_scene("dambreak")
+    s = sc.resolve({"t_end": 0.16, "output_interval": 0.005, "ppe_source": "divergence",
+                    "density_relaxation": 0.01})
+    out = str(tmp_path / "dam")
+    summary = run_scene(sc, s, out, force=True, quiet=True, threads=1, make_report=False)
+    pf = json.load(open(os.path.join(out, "summary.json")))["pressure_field"]
+    assert pf["snapshots"] >= 30
+    assert pf["max_tension_share"] <= 0.01
+    assert pf["mean_local_noise"] <= 0.035 and pf["max_local_noise"] <= 0.09
+    assert summary["metrics"]["front_mean_rel_error"] < 0.11      # the front no worse
