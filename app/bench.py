@@ -38,7 +38,7 @@ def bench_case(dx, steps, arch="cpu", threads=None, cg_tol=1e-6, warmup=5, preci
 
 
 def run_bench(steps=40, arch="cpu", threads=None, sizes=None, cg_tol=1e-6):
-    sizes = sizes or [0.014, 0.007]
+    sizes = sizes or [0.014, 0.007, 0.0035]
     print(f"isph bench: dam break, column 4.65 m x 0.25 m, {steps} timed steps after 5 warm-up "
           f"steps, CG tolerance {cg_tol:g}, arch {arch}")
     rows = []
@@ -52,4 +52,23 @@ def run_bench(steps=40, arch="cpu", threads=None, sizes=None, cg_tol=1e-6):
         print(f"  CG iterations/step {r['cg_iterations']:8.1f}")
         print(f"  CG per iteration   {r['cg_ms_per_iteration']:8.3f} ms")
         print(f"  particle-steps/s   {r['particle_steps_per_s']:10.3g}")
+    if len(rows) > 1:
+        print(scaling_table(rows))
     return 0
+
+
+def scaling_table(rows) -> str:
+    """How the cost grows with the particle count: each size against the first. Linear cost
+    has a time ratio equal to the particle ratio (per-particle ratio 1); a solver whose
+    iterations do not grow has an iteration ratio of 1."""
+    r0 = rows[0]
+    lines = ["", "how the cost grows (each size against the first):",
+             f"  {'fluid':>9} {'ms/step':>9} {'CG it.':>7} {'particle ratio':>15} "
+             f"{'time ratio':>11} {'time/particle':>14} {'CG it. ratio':>13}"]
+    for r in rows:
+        pr = r["n_fluid"] / r0["n_fluid"]
+        tr = r["ms_per_step"] / r0["ms_per_step"]
+        ir = r["cg_iterations"] / r0["cg_iterations"] if r0["cg_iterations"] else float("nan")
+        lines.append(f"  {r['n_fluid']:9d} {r['ms_per_step']:9.2f} {r['cg_iterations']:7.1f} "
+                     f"{pr:15.2f} {tr:11.2f} {tr / pr:14.2f} {ir:13.2f}")
+    return "\n".join(lines)

@@ -139,7 +139,7 @@ def build_parser():
     sc.set_defaults(fn=cmd_scenes)
     b = sub.add_parser("bench", help="per-phase timings of the ISPH step")
     b.add_argument("--steps", type=int, default=40)
-    b.add_argument("--dx", type=float, action="append", help="spacings (default 0.014 and 0.007)")
+    b.add_argument("--dx", type=float, action="append", help="spacings (default 0.014, 0.007, 0.0035: about 6k, 24k, 96k fluid particles)")
     b.add_argument("--cg-tol", type=float, default=1e-6)
     b.add_argument("--arch", default="cpu", choices=["cpu", "cuda", "gpu", "vulkan"])
     b.add_argument("--threads", type=int, default=None)

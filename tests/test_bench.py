@@ -1,0 +1,21 @@
+"""isph bench: what it reports (counts and ratios), not how fast it is."""
+import pytest
+
+
+def test_scaling_table_ratios():
+    from app.bench import scaling_table
+    rows = [dict(n_fluid=1000, ms_per_step=10.0, cg_iterations=50.0),
+            dict(n_fluid=4000, ms_per_step=48.0, cg_iterations=75.0)]
+    out = scaling_table(rows).splitlines()
+    last = out[-1].split()
+    # particle ratio 4, time ratio 4.8, time per particle 1.2, iteration ratio 1.5
+    assert [float(v) for v in last[3:]] == [4.0, 4.8, 1.2, 1.5]
+
+
+def test_bench_case_reports_counts(ti_debug):
+    from app.bench import PHASES, bench_case
+    r = bench_case(0.05, steps=2, warmup=1)
+    assert r["n_fluid"] == 93 * 5 and r["steps"] == 2
+    assert r["cg_iterations"] > 0 and r["particle_steps_per_s"] > 0
+    assert set(r["phase_ms"]) == set(PHASES)
+    assert sum(r["phase_ms"].values()) <= r["ms_per_step"] * 1.01
