@@ -149,6 +149,7 @@ def build_parser():
     rp.set_defaults(fn=cmd_report)
     add_gui_parser(sub)
     from app.sweep import add_sweep_parser; add_sweep_parser(sub)  # noqa: E702
+    from app.validate import add_validate_parser; add_validate_parser(sub)  # noqa: E702
     return p
 
 

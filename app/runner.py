@@ -76,10 +76,21 @@ def git_revision() -> str:
         return "unknown"
 
 
+def perturb_fluid(ps, perturbation: float, seed: int):
+    """Displace the fluid particles by normal random offsets of sd perturbation * dx (a
+    round-off-sized change that makes repeated runs differ as round-off does)."""
+    if not perturbation:
+        return
+    f = ps.kind == 0
+    rng = np.random.default_rng(seed)
+    ps.x[f] += rng.normal(0.0, perturbation * ps.dx, size=(int(f.sum()), 2))
+
+
 def make_solver(scene, s: dict, arch: str = "cpu", threads: int | None = None, debug=False):
     """Build the particle set, start Taichi and create the solver."""
     from kernels.runtime import init_taichi
     ps = scene.create_particles(s)
+    perturb_fluid(ps, s.get("perturbation", 0.0), s.get("seed", 0))
     used = init_taichi(arch=arch, precision=s["precision"], debug=debug, threads=threads)
     from kernels.solver import ISPHSolver, SolverParams
     prm = SolverParams(**{k: s[k] for k in SOLVER_KEYS})

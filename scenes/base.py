@@ -190,6 +190,10 @@ ENGINE_SETTINGS = {
                            choices=["cut", "stop"]),
     "checkpoint_wall_s": Spec("float", "wall-clock seconds between checkpoints (also written "
                               "at the end and on SIGINT/SIGTERM)", min=1.0, max=1e6),
+    "perturbation": Spec("float", "random displacement of the fluid particles at the start, "
+                         "in dx (normal, sd): runs that differ only at round-off level "
+                         "(isph validate, sweep repeats); 0: none", min=0.0, max=0.01),
+    "seed": Spec("int", "seed of the perturbation's random numbers", min=0, max=2 ** 31 - 1),
     "pressure_probes": Spec("points", "points {name: [x, y]} whose pressure (a Shepard "
                             "average of the fluid within 2h) is written to pressures.csv "
                             "every gauge_interval"),
@@ -216,6 +220,7 @@ ENGINE_DEFAULTS = {
     "max_neighbours": 64, "wall_contact": 0.75, "cg_preconditioner": "jacobi",
     "shifting": 0.0, "checkpoint_wall_s": 300.0, "fixed_dt_check": "cut", "checkpoint_interval": None,
     "pressure_probes": {}, "pressure_colour": "symmetric", "pressure_colour_max": None,
+    "perturbation": 0.0, "seed": 0,
 }
 
 # the SolverParams fields the engine settings map to

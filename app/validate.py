@@ -1,0 +1,275 @@
+"""`isph validate`: every validation case of the project, run N times, against the experiment
+and the source paper's own result.
+
+    isph validate [--quality quick|paper] [--repeat N] [--jobs N] [--scheduler ADDRESS]
+                  [--cases a,b] [--set key=value ...] --out DIR
+
+Each case is a scene at the spacings of the quality asked for: `quick` (coarse, about 15
+minutes on 2 cores with N = 3) or `paper` (the papers' resolutions: hours here). The N runs
+of a case differ only at round-off level: the fluid particles start displaced by normal
+random offsets of sd 1e-6 dx (`perturbation`), seed k for run k. The runs go through the
+sweep's executors (local processes, --jobs at a time, or a Dask cluster with --scheduler),
+each an ordinary run folder DIR/runs/CASE/rK; one that holds a finished run of the same
+settings is not run again. DIR/validation.json and DIR/validation.md give, for each case
+and measure, the mean, standard deviation, least and largest value over the N runs, the
+experiment it is measured against and the source paper's value where it has one, the wall
+time, the settings and the git revision.
+"""
+from __future__ import annotations
+
+import math
+import os
+import time
+from dataclasses import dataclass, field
+
+from scenes.base import SettingError
+
+PERTURBATION = 1e-6      # in dx: far below any physical scale, above round-off
+
+
+@dataclass
+class Measure:
+    key: str              # the metric's key in summary.json (metrics, or pressure_field.KEY)
+    label: str
+    unit: str             # "%" (a fraction shown as per cent), "% (eq. 22)", "m", "rho0 g H"
+    experiment: str
+    paper: float | None = None     # the source paper's own value, where it gives one
+    scale: float = 1.0             # shown = value * scale
+
+
+@dataclass
+class Case:
+    name: str
+    scene: str
+    title: str
+    settings: dict                 # {"quick": {...}, "paper": {...}}
+    measures: list = field(default_factory=list)
+
+
+PRESSURE_MEASURES = [
+    Measure("pressure_field.max_tension_share", "water below -0.1 rho0 g H (largest share)",
+            "%", "none: water holds no tension", scale=100.0),
+    Measure("pressure_field.mean_local_noise", "pressure local noise (mean)", "rho0 g H",
+            "none: 0 for a smooth field"),
+]
+
+CASES = [
+    Case("hydrostatic", "hydrostatic", "Water at rest in a tank",
+         {"quick": {"dx": 0.02, "t_end": 2.0}, "paper": {"dx": 0.01, "t_end": 2.0}},
+         [Measure("pressure_rms_error", "interior pressure error (RMS of rho0 g H)", "%",
+                  "exact: rho0 g (H - y)", scale=100.0),
+          Measure("max_speed_run", "largest speed", "m/s", "exact: 0")] + PRESSURE_MEASURES),
+    Case("martin_moyce", "dambreak", "Dam break on a dry bed (Martin & Moyce 1952)",
+         {"quick": {}, "paper": {"dx": 0.05715 / 40}},
+         [Measure("front_mean_rel_error", "surge front, mean relative error", "%",
+                  "Martin & Moyce (1952), front positions", scale=100.0)] + PRESSURE_MEASURES),
+    Case("ozmen2014", "ozmen2014", "Dam break over a hump, open end (Ozmen-Cagatay et al. 2014)",
+         {"quick": {"dx": 0.03}, "paper": {"dx": 0.014}},
+         [Measure("table1_mean_err_run", "Table 1 (profiles), mean error", "% (eq. 22)",
+                  "Ozmen-Cagatay et al. (2014), 8 profile points", paper=9.24),
+          Measure("table2_mean_err_run", "Table 2 (gauges), mean error", "% (eq. 22)",
+                  "Ozmen-Cagatay et al. (2014), 6 gauge points", paper=12.42)]
+         + PRESSURE_MEASURES),
+    Case("sill", "sill", "Dam break over a sill into a pool, closed flume",
+         {"quick": {"dx": 0.05, "t_end": 12.0}, "paper": {"dx": 0.025, "t_end": 40.0}},
+         [Measure("G4_rms_depth_error_m", "G4 depth, RMS error", "m",
+                  "measured depths (scenes/data/sill_test_gauges.csv)"),
+          Measure("G20_rms_depth_error_m", "G20 depth, RMS error", "m",
+                  "measured depths (scenes/data/sill_test_gauges.csv)")] + PRESSURE_MEASURES),
+]
+
+QUALITY_REPEAT = {"quick": 3, "paper": 3}
+
+
+def case_names():
+    return [c.name for c in CASES]
+
+
+def select_cases(names):
+    if not names:
+        return list(CASES)
+    known = {c.name: c for c in CASES}
+    bad = [n for n in names if n not in known]
+    if bad:
+        raise SettingError(f"--cases: unknown case {bad[0]!r} (known: {', '.join(known)})")
+    return [known[n] for n in names]
+
+
+def metric_value(summary: dict, key: str):
+    """A measure's value from a run's summary.json (None where it has none)."""
+    if summary is None:
+        return None
+    if key.startswith("pressure_field."):
+        v = (summary.get("pressure_field") or {}).get(key.split(".", 1)[1])
+    else:
+        v = (summary.get("metrics") or {}).get(key)
+    return float(v) if isinstance(v, (int, float)) and not isinstance(v, bool) else None
+
+
+def statistics(values):
+    """mean, sample standard deviation, least, largest, n of the values that exist."""
+    v = [x for x in values if x is not None and math.isfinite(x)]
+    if not v:
+        return {"n": 0, "mean": None, "sd": None, "min": None, "max": None}
+    m = sum(v) / len(v)
+    sd = math.sqrt(sum((x - m) ** 2 for x in v) / (len(v) - 1)) if len(v) > 1 else 0.0
+    return {"n": len(v), "mean": m, "sd": sd, "min": min(v), "max": max(v)}
+
+
+def plan_tasks(cases, quality: str, repeat: int, sets: dict, out: str):
+    """One task per case and repeat, each resolved by its scene first (a bad setting stops
+    the validation before any run)."""
+    from scenes import get_scene
+    from app.sweep import source_root
+    tasks = []
+    for case in cases:
+        scene = get_scene(case.scene)
+        for k in range(repeat):
+            over = {**case.settings[quality], **sets, "perturbation": PERTURBATION, "seed": k}
+            try:
+                s = scene.resolve(over)
+            except SettingError as e:
+                raise SettingError(f"case {case.name}: {e}") from None
+            tasks.append({"name": f"{case.name}/r{k}", "case": case.name, "repeat": k,
+                          "scene": case.scene, "overrides": over, "settings": s,
+                          "out": os.path.join(out, "runs", case.name, f"r{k}"),
+                          "threads": 1, "source_root": source_root()})
+    return tasks
+
+
+def run_validation(quality="quick", repeat=None, jobs=1, scheduler=None, cases=None,
+                   sets=None, out="validation", log=print) -> dict:
+    from app.output import write_json
+    from app.runner import git_revision
+    from app.sweep import DaskExecutor, LocalExecutor, reusable, run_task
+    from scenes import get_scene
+    if quality not in QUALITY_REPEAT:
+        raise SettingError(f"--quality must be quick or paper, got {quality!r}")
+    repeat = QUALITY_REPEAT[quality] if repeat is None else int(repeat)
+    if repeat < 1:
+        raise SettingError(f"--repeat must be at least 1, got {repeat}")
+    chosen = select_cases(cases)
+    tasks = plan_tasks(chosen, quality, repeat, sets or {}, out)
+    os.makedirs(out, exist_ok=True)
+    t0 = time.time()
+    records, todo = {}, []
+    for t in tasks:
+        defaults = get_scene(t["scene"]).defaults()
+        rec = reusable(t["out"], t["settings"], defaults=defaults)
+        if rec is not None:
+            records[t["name"]] = rec
+        else:
+            todo.append(t)
+    log(f"isph validate ({quality}): {len(chosen)} cases x {repeat} runs, "
+        f"{len(tasks) - len(todo)} already done, {len(todo)} to run")
+    if todo:
+        ex = DaskExecutor(scheduler) if scheduler else LocalExecutor(jobs)
+        try:
+            for t, rec in ex.map_unordered(run_task, todo):
+                records[t["name"]] = rec
+                s = rec.get("summary") or {}
+                log(f"  {t['name']}: {s.get('status', 'no result')} "
+                    f"({s.get('wall_time_s', float('nan')):.0f} s)")
+        finally:
+            ex.close()
+    result = {"quality": quality, "repeat": repeat, "perturbation_dx": PERTURBATION,
+              "git_revision": git_revision(), "started": time.strftime(
+                  "%Y-%m-%d %H:%M:%S", time.localtime(t0)),
+              "wall_time_s": time.time() - t0, "cases": {}}
+    ok = True
+    for case in chosen:
+        mine = [t for t in tasks if t["case"] == case.name]
+        summaries = [(records.get(t["name"]) or {}).get("summary") for t in mine]
+        runs = []
+        for t, s in zip(mine, summaries):
+            status = (s or {}).get("status", "no result")
+            ok &= status == "finished"
+            runs.append({"dir": os.path.relpath(t["out"], out), "status": status,
+                         "wall_time_s": (s or {}).get("wall_time_s"),
+                         "steps": (s or {}).get("steps"), "seed": t["repeat"]})
+        meas = {}
+        for m in case.measures:
+            vals = [metric_value(s, m.key) for s in summaries]
+            st = statistics([None if v is None else v * m.scale for v in vals])
+            meas[m.key] = {"label": m.label, "unit": m.unit, "experiment": m.experiment,
+                           "paper": m.paper, "values": [None if v is None else v * m.scale
+                                                        for v in vals], **st}
+        walls = [r["wall_time_s"] for r in runs if r["wall_time_s"] is not None]
+        first = os.path.join(out, "runs", case.name, "r0")
+        figs = sorted(f for f in os.listdir(first) if f.endswith(".png")) \
+            if os.path.isdir(first) else []
+        result["cases"][case.name] = {
+            "title": case.title, "scene": case.scene,
+            "settings": {**case.settings[quality], **(sets or {})},
+            "runs": runs, "measures": meas, "mean_wall_time_s": statistics(walls)["mean"],
+            "figures": [os.path.join("runs", case.name, "r0", f) for f in figs]}
+    result["all_finished"] = ok
+    write_json(os.path.join(out, "validation.json"), result)
+    from app.output import atomic_write_text
+    atomic_write_text(os.path.join(out, "validation.md"), validation_markdown(result))
+    return result
+
+
+def _f(v, unit):
+    if v is None:
+        return "-"
+    if unit == "m":
+        return f"{v:.4f}"
+    if unit == "m/s":
+        return f"{v:.3f}"
+    return f"{v:.3f}" if unit == "rho0 g H" else f"{v:.2f}"
+
+
+def validation_markdown(r: dict) -> str:
+    L = [f"# Validation ({r['quality']}, {r['repeat']} runs a case)", "",
+         f"`isph validate --quality {r['quality']} --repeat {r['repeat']}` at git revision "
+         f"{r['git_revision']}, started {r['started']}, {r['wall_time_s']:.0f} s in all. The runs "
+         f"of a case differ only by a random displacement of sd {r['perturbation_dx']:g} dx of "
+         f"the fluid particles at the start (seed = the run's number): the spread is what "
+         f"round-off alone does.", ""]
+    for name, c in r["cases"].items():
+        L += [f"## {c['title']} (`{name}`: scene `{c['scene']}`)", ""]
+        sets = ", ".join(f"{k} = {v:g}" if isinstance(v, float) else f"{k} = {v}"
+                         for k, v in c["settings"].items()) or "the scene's defaults"
+        done = sum(1 for x in c["runs"] if x["status"] == "finished")
+        wt = c["mean_wall_time_s"]
+        L.append(f"Settings: {sets}. Runs finished: {done} of {len(c['runs'])}; wall time "
+                 f"{'-' if wt is None else f'{wt:.0f} s'} a run (one thread).")
+        L += ["", "| measure | unit | mean | sd | least | largest | against | the paper's |",
+              "|---|---|---|---|---|---|---|---|"]
+        for key, m in c["measures"].items():
+            u = m["unit"]
+            L.append(f"| {m['label']} | {u} | {_f(m['mean'], u)} | {_f(m['sd'], u)} | "
+                     f"{_f(m['min'], u)} | {_f(m['max'], u)} | {m['experiment']} | "
+                     f"{'-' if m['paper'] is None else _f(m['paper'], u)} |")
+        if c["figures"]:
+            L += [""] + [f"![{os.path.basename(f)}]({f})" for f in c["figures"]]
+        L.append("")
+    return "\n".join(L)
+
+
+def cmd_validate(a) -> int:
+    from app.settings import parse_sets
+    cases = [x for x in (a.cases or "").split(",") if x] or None
+    r = run_validation(quality=a.quality, repeat=a.repeat, jobs=a.jobs, scheduler=a.scheduler,
+                       cases=cases, sets=parse_sets(a.set), out=a.out)
+    print(f"wrote {os.path.join(a.out, 'validation.md')} and validation.json")
+    return 0 if r["all_finished"] else 1
+
+
+def add_validate_parser(sub):
+    v = sub.add_parser("validate", help="run every validation case N times and tabulate it "
+                       "against the experiments and the paper",
+                       description=__doc__.split("\n\n", 2)[2] if __doc__ else None)
+    v.add_argument("--quality", default="quick", choices=["quick", "paper"],
+                   help="quick: coarse spacings (about 15 min on 2 cores); paper: the papers' "
+                   "resolutions (hours)")
+    v.add_argument("--repeat", type=int, default=None, help="runs a case (default 3)")
+    v.add_argument("--jobs", type=int, default=2, help="runs at a time on this machine")
+    v.add_argument("--scheduler", metavar="ADDRESS", help="a Dask scheduler to run them on")
+    v.add_argument("--cases", metavar="A,B", help=f"only these cases ({', '.join(case_names())})")
+    v.add_argument("--set", action="append", metavar="KEY=VALUE",
+                   help="a setting for every case's runs (e.g. t_end for a trial)")
+    v.add_argument("--out", required=True, metavar="DIR", help="the validation folder")
+    v.set_defaults(fn=cmd_validate)
+    return v
