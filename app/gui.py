@@ -23,9 +23,12 @@ KEYS = [
     ("c", "next colour field (" + ", ".join(COLOR_FIELDS) + ")"),
     ("s", "save a PNG of the window"),
     ("+ / -", "more / fewer steps per frame (x2, /2)"),
+    ("g", "the history panel: next gauge or pressure probe"),
+    ("h", "hide / show the history panel"),
     ("q or Esc", "quit"),
 ]
-KEY_HELP = "keys: space pause  n step  r restart  c colour  s PNG  +/- steps/frame  q quit"
+KEY_HELP = ("keys: space pause  n step  r restart  c colour  s PNG  +/- steps/frame  "
+            "g gauge  h panel  q quit")
 NO_DISPLAY_EXIT = 4
 MAX_STEPS_PER_FRAME = 256
 STEP_BUDGET_S = 0.25      # stepping per frame stops after this long, so keys stay responsive
@@ -36,6 +39,7 @@ _ACTIONS = {
     "r": "restart", "c": "color", "s": "screenshot",
     "+": "faster", "=": "faster", "plus": "faster", "KP_Add": "faster",
     "-": "slower", "_": "slower", "minus": "slower", "KP_Subtract": "slower",
+    "g": "next_gauge", "h": "panel",
     "q": "quit", "Escape": "quit", "WMClose": "quit",
 }
 
@@ -94,7 +98,11 @@ class GuiApp:
         self.scene, self.s = scene, s
         self.out = out or sys.stdout
         self.solver, self.ps, _ = make_solver(scene, s, arch=arch, threads=threads)
-        self.renderer = Renderer.for_scene(scene, s, self.ps, res=res, hud_lines=4)
+        from app.overlay import ExperimentOverlay
+        from app.render import PANEL_BAND_PX
+        self.overlay = ExperimentOverlay(scene, s)
+        self.renderer = Renderer.for_scene(scene, s, self.ps, res=res, hud_lines=4,
+                                           panel_band=PANEL_BAND_PX if self.overlay.items else 0)
         self.gui = gui if gui is not None else open_window(f"isph gui: {scene.name}",
                                                            self.renderer.res)
         self.gui.fps_limit = 60
@@ -115,6 +123,8 @@ class GuiApp:
     def restart(self):
         if self.solver.step_count:
             reset_solver(self.solver, self.ps)
+        if hasattr(self, "overlay"):
+            self.overlay.reset()
         self.info = None
         self.error = None
         self.finished = False
@@ -144,6 +154,10 @@ class GuiApp:
             self.steps_per_frame = min(self.steps_per_frame * 2, MAX_STEPS_PER_FRAME)
         elif action == "slower":
             self.steps_per_frame = max(self.steps_per_frame // 2, 1)
+        elif action == "next_gauge":
+            self.overlay.next_item()
+        elif action == "panel":
+            self.overlay.toggle()
         elif action == "quit":
             self.quit = True
         return action
@@ -220,8 +234,10 @@ class GuiApp:
         self._single_step = False
         if n:
             self._advance(n)
-        self.renderer.draw(self.gui, self.solver.state(), self.field, hud=self.hud(),
-                           message=self.message())
+        st = self.solver.state()
+        self.overlay.update(self.solver.t, st)
+        self.renderer.draw(self.gui, st, self.field, hud=self.hud(), message=self.message(),
+                           overlay=self.overlay.frame(self.solver.t))
         shot, self._pending_shot = self._pending_shot, None
         self.gui.show(shot)
         if shot:

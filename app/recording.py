@@ -105,7 +105,8 @@ class FrameRecorder:
     (played at video_fps, default fps: real time)."""
 
     def __init__(self, fps: float = 25.0, size=None, field: str = "pressure",
-                 video_fps: float | None = None, make_video: bool = True, ffmpeg="auto"):
+                 video_fps: float | None = None, make_video: bool = True, ffmpeg="auto",
+                 overlay: bool = False):
         if fps <= 0:
             raise ValueError(f"--fps must be > 0, got {fps}")
         if field not in COLOR_FIELDS:
@@ -118,6 +119,8 @@ class FrameRecorder:
         self.video = None
         self.seconds = {"state": 0.0, "draw": 0.0, "png": 0.0}
         self.last_step = None
+        self.overlay = overlay       # draw the experiment (app.overlay) over the frames
+        self.exp = None
 
     def __call__(self, sim, scene, s, ps, out_dir):
         """The run_scene attach hook: set up, add the frame callback and the finalizer."""
@@ -130,7 +133,13 @@ class FrameRecorder:
             self.frames_dir = os.path.join(out_dir, "frames")
             os.makedirs(self.frames_dir, exist_ok=True)
             self.frames = self._cut_back(sim.solver.t)
-            self.renderer = Renderer.for_scene(scene, s, ps, res=self.size, hud_lines=2)
+            if self.overlay:
+                from app.overlay import ExperimentOverlay
+                self.exp = ExperimentOverlay(scene, s)
+            from app.render import PANEL_BAND_PX
+            band = PANEL_BAND_PX if self.exp is not None and self.exp.items else 0
+            self.renderer = Renderer.for_scene(scene, s, ps, res=self.size, hud_lines=2,
+                                               panel_band=band)
             self.gui = ti.GUI(f"isph record: {scene.name}", res=self.renderer.res, show_gui=False)
             self.gui.fps_limit = None          # headless: never wait between frames
             self.index = CsvStream(os.path.join(self.frames_dir, "frames.csv"),
@@ -185,7 +194,11 @@ class FrameRecorder:
             frac = solver.t / self.t_end if self.t_end > 0 else 1.0
             hud = hud_lines(self.scene_name, solver.t, self.depth, solver.params.g,
                             solver.step_count, sim.last_info, rate, extra=text_bar(frac, 20))
-            self.renderer.draw(self.gui, st, self.field, hud=hud)
+            ov = None
+            if self.exp is not None:
+                self.exp.update(solver.t, st)
+                ov = self.exp.frame(solver.t)
+            self.renderer.draw(self.gui, st, self.field, hud=hud, overlay=ov)
             t2 = time.perf_counter()
             name = FRAME_PATTERN % self.frames
             tmp = os.path.join(self.frames_dir, ".partial_" + name)
@@ -285,6 +298,9 @@ def add_record_options(parser):
                         "the height fitted to the domain)")
     g.add_argument("--color-field", default="pressure", choices=list(COLOR_FIELDS),
                    help="colour of the fluid particles (default pressure)")
+    g.add_argument("--overlay", action="store_true",
+                   help="with --record: draw the experiment over the frames (the measured "
+                        "points while due, a gauge's live history against its record)")
     g.add_argument("--vtk", action="store_true",
                    help="write ParaView particle files OUT/vtk/particles_NNNNNN.vtp and particles.pvd")
     g.add_argument("--vtk-interval", type=float, default=None, metavar="SECONDS",
@@ -305,7 +321,10 @@ def recording_attachments(a) -> list:
         for opt, v in (("--fps", a.fps), ("--video-fps", a.video_fps)):
             if v is not None and not (0 < v <= 1e6):
                 raise SettingError(f"{opt} must be > 0, got {v}")
-        out.append(FrameRecorder(fps=a.fps, size=size, field=a.color_field, video_fps=a.video_fps))
+        out.append(FrameRecorder(fps=a.fps, size=size, field=a.color_field, video_fps=a.video_fps,
+                                 overlay=getattr(a, "overlay", False)))
+    elif getattr(a, "overlay", False):
+        raise SettingError("--overlay draws over the recorded frames: give --record too")
     if getattr(a, "vtk", False):
         if a.vtk_interval is not None and not a.vtk_interval > 0:
             raise SettingError(f"--vtk-interval must be > 0, got {a.vtk_interval}")

@@ -28,6 +28,11 @@ WALL_COLOR = 0x8A8A8A
 DUMMY_COLOR = 0x4A4A4A
 GAUGE_COLOR = 0xFFB000
 WARN_COLOR = 0xFF5050
+MARKER_COLOR = 0xFF00FF    # measured points over the particles (in no colour map used)
+PANEL_BG = 0x1C232B
+PANEL_AXIS = 0x7A7A7A
+PANEL_LIVE = 0x00FF66      # the run's live history in the panel
+PANEL_RECORD = 0xFF00FF    # the record (measured)
 KIND_COLORS = {FLUID: (0x3C8CE6, "fluid"), WALL: (0xD08A3A, "wall"), DUMMY: (0x6A6A6A, "dummy")}
 SURFACE_COLORS = ((0x3C8CE6, "interior"), (0xF03C3C, "free surface"))
 
@@ -35,6 +40,7 @@ HUD_LINE_PX = 18      # height of one line of text in the top band
 BAR_BAND_PX = 110     # width of the colour-bar band on the right
 MARGIN_PX = 12
 GAUGE_LABEL_PX = 20   # room above the domain for the gauge ticks and names
+PANEL_BAND_PX = 120   # the history panel's band under the domain (app.overlay)
 
 
 def parse_size(text: str) -> tuple:
@@ -58,7 +64,7 @@ def scene_bounds(ps, pad_dx: float = 1.0) -> tuple:
 
 
 def fit_size(bounds, width: int | None = None, hud_lines: int = 3, min_height: int = 240,
-             max_height: int = 900) -> tuple:
+             max_height: int = 900, panel_band: int = 0) -> tuple:
     """A window size whose plot area has the domain's aspect ratio: `width` pixels wide
     (default 960, up to 1600 for a long flume), the height clamped to min..max_height."""
     xmin, xmax, ymin, ymax = bounds
@@ -67,8 +73,8 @@ def fit_size(bounds, width: int | None = None, hud_lines: int = 3, min_height: i
         width = int(960 * min(max(aspect / 3.0, 1.0), 1600 / 960))
     plot_w = width - BAR_BAND_PX - 2 * MARGIN_PX
     plot_h = plot_w / aspect
-    h = int(round(plot_h + hud_lines * HUD_LINE_PX + 3 * MARGIN_PX + GAUGE_LABEL_PX))
-    return int(width), int(min(max(h, min_height), max_height))
+    h = int(round(plot_h + hud_lines * HUD_LINE_PX + 3 * MARGIN_PX + GAUGE_LABEL_PX)) + panel_band
+    return int(width), int(min(max(h, min_height + panel_band), max_height + panel_band))
 
 
 def time_scale_depth(scene, s: dict) -> float | None:
@@ -113,7 +119,7 @@ class Renderer:
     {name: x} marked by ticks."""
 
     def __init__(self, bounds, res, dx: float, outlines=(), gauges=None, hud_lines: int = 3,
-                 pressure_range=None):
+                 pressure_range=None, panel_band: int = 0):
         self.bounds = tuple(float(b) for b in bounds)
         self.res = (int(res[0]), int(res[1]))
         self.dx = float(dx)
@@ -129,21 +135,27 @@ class Renderer:
         xmin, xmax, ymin, ymax = self.bounds
         # the plot area in pixels (origin bottom-left, as ti.GUI's unit coordinates)
         area_w = w - BAR_BAND_PX - 2 * MARGIN_PX
-        area_h = h - hud_lines * HUD_LINE_PX - 3 * MARGIN_PX - GAUGE_LABEL_PX
+        # a band under the domain for the history panel (0: the panel, if drawn, goes into
+        # the plot area's upper right)
+        self.panel_band = int(panel_band)
+        area_h = h - hud_lines * HUD_LINE_PX - 3 * MARGIN_PX - GAUGE_LABEL_PX - self.panel_band
         if area_w < 16 or area_h < 16:
             raise ValueError(f"window {w}x{h} is too small for the plot")
         self.scale = min(area_w / (xmax - xmin), area_h / (ymax - ymin))   # px per m
         used_w, used_h = self.scale * (xmax - xmin), self.scale * (ymax - ymin)
         self.origin_px = (MARGIN_PX + 0.5 * (area_w - used_w),
-                          MARGIN_PX + 0.5 * (area_h - used_h))
+                          MARGIN_PX + self.panel_band + 0.5 * (area_h - used_h))
 
     @classmethod
-    def for_scene(cls, scene, s: dict, ps, res=None, width: int | None = None, hud_lines: int = 3):
-        """A renderer of a scene's particle set; res None fits the domain's aspect."""
+    def for_scene(cls, scene, s: dict, ps, res=None, width: int | None = None, hud_lines: int = 3,
+                  panel_band: int = 0):
+        """A renderer of a scene's particle set; res None fits the domain's aspect (and
+        adds panel_band pixels under it for the history panel)."""
         bounds = scene_bounds(ps)
-        res = res or fit_size(bounds, width=width, hud_lines=hud_lines)
+        res = res or fit_size(bounds, width=width, hud_lines=hud_lines, panel_band=panel_band)
         return cls(bounds, res, ps.dx, outlines=ps.outlines, gauges=scene.gauges(s),
-                   hud_lines=hud_lines, pressure_range=scene.pressure_colour_range(s))
+                   hud_lines=hud_lines, pressure_range=scene.pressure_colour_range(s),
+                   panel_band=panel_band)
 
     # ------------------------------------------------------------- coordinates
     def to_unit(self, xy) -> np.ndarray:
@@ -201,9 +213,11 @@ class Renderer:
         return col, ("continuous", label, float(lo), float(hi), lut)
 
     # ------------------------------------------------------------- drawing
-    def draw(self, gui, state: dict, field: str = "pressure", hud=(), message: str | None = None):
+    def draw(self, gui, state: dict, field: str = "pressure", hud=(), message: str | None = None,
+             overlay: dict | None = None):
         """Draw one frame (everything but gui.show): particles, outlines, gauges, colour
-        bar, and the text lines `hud` in the top band; `message` in red under them."""
+        bar, and the text lines `hud` in the top band; `message` in red under them;
+        `overlay` (app.overlay.ExperimentOverlay.frame): measured points and the panel."""
         gui.clear(BACKGROUND)
         kind = np.asarray(state["kind"])
         col, legend = self.colors(state, field)
@@ -221,6 +235,8 @@ class Renderer:
                 u = self.to_unit(o)
                 gui.lines(u[:-1], u[1:], radius=1.5, color=OUTLINE)
         self._draw_gauges(gui)
+        if overlay:
+            self._draw_overlay(gui, overlay)
         self._draw_legend(gui, legend)
         w, h = self.res
         for i, line in enumerate(hud):
@@ -229,6 +245,88 @@ class Renderer:
         if message:
             gui.text(message, (MARGIN_PX / w, 1.0 - (MARGIN_PX / 2 + len(hud) * HUD_LINE_PX) / h),
                      font_size=15, color=WARN_COLOR)
+
+    # ------------------------------------------------------------- the experiment
+    MARKER_PX = 5
+
+    def _draw_overlay(self, gui, overlay: dict):
+        pts = overlay.get("points") or []
+        if pts:
+            u = self.to_unit(np.asarray(pts, dtype=float))
+            gui.circles(u, radius=self.MARKER_PX, color=MARKER_COLOR)
+        if overlay.get("panel"):
+            self._draw_panel(gui, overlay["panel"])
+
+    def panel_rect_px(self) -> tuple:
+        """(left, bottom, right, top) of the history panel in ti.GUI pixels (origin
+        bottom-left): the band under the domain, or the plot area's upper right."""
+        if self.panel_band:
+            return (float(MARGIN_PX), MARGIN_PX / 2.0, float(self.res[0] - BAR_BAND_PX - MARGIN_PX),
+                    float(MARGIN_PX + self.panel_band - 6))
+        xmin, xmax, ymin, ymax = self.bounds
+        left0, bottom0 = self.origin_px
+        right = left0 + self.scale * (xmax - xmin)
+        top = bottom0 + self.scale * (ymax - ymin)
+        pw = min(max(200.0, 0.32 * (right - left0)), right - left0)
+        ph = min(max(90.0, 0.30 * (top - bottom0)), top - bottom0)
+        return right - pw, top - ph, right, top
+
+    def panel_box_image(self) -> tuple:
+        """(col_min, col_max, row_min, row_max) of the panel in a saved PNG."""
+        l, b, r, t = self.panel_rect_px()
+        return l, r, self.res[1] - t, self.res[1] - b
+
+    def panel_plot_rect_px(self) -> tuple:
+        """The panel's data area (inside its title and margins), ti.GUI pixels."""
+        l, b, r, t = self.panel_rect_px()
+        return l + 8, b + 8, r - 8, t - 20
+
+    @staticmethod
+    def panel_range(panel) -> tuple:
+        vals = [np.asarray(panel["live"][1], dtype=float)]
+        if panel.get("record") is not None:
+            vals.append(np.asarray(panel["record"][1], dtype=float))
+        v = np.concatenate(vals) if vals else np.zeros(0)
+        v = v[np.isfinite(v)]
+        if not len(v):
+            return 0.0, 1.0
+        lo, hi = float(v.min()), float(v.max())
+        pad = 0.1 * (hi - lo) if hi > lo else max(abs(hi), 1e-3) * 0.1
+        return lo - pad, hi + pad
+
+    def panel_to_unit(self, t, v, panel) -> np.ndarray:
+        """(t, value) of the panel's chart -> ti.GUI unit coordinates."""
+        l, b, r, tp = self.panel_plot_rect_px()
+        lo, hi = self.panel_range(panel)
+        tm = max(float(panel["t_max"]), 1e-12)
+        px = l + (np.asarray(t, dtype=float) / tm) * (r - l)
+        py = b + (np.asarray(v, dtype=float) - lo) / (hi - lo) * (tp - b)
+        return np.column_stack([px / self.res[0], py / self.res[1]])
+
+    def _draw_panel(self, gui, panel):
+        w, h = self.res
+        l, b, r, t = self.panel_rect_px()
+        a = np.array([[l / w, b / h], [r / w, b / h], [r / w, t / h], [l / w, t / h]])
+        gui.triangles(a[[0]], a[[1]], a[[2]], color=PANEL_BG)
+        gui.triangles(a[[0]], a[[2]], a[[3]], color=PANEL_BG)
+        pl, pb, pr, pt = self.panel_plot_rect_px()
+        gui.line((pl / w, pb / h), (pr / w, pb / h), radius=1, color=PANEL_AXIS)
+        gui.line((pl / w, pb / h), (pl / w, pt / h), radius=1, color=PANEL_AXIS)
+        gui.text(panel["title"], (l / w + 4 / w, t / h - 2 / h), font_size=12, color=TEXT)
+        lo, hi = self.panel_range(panel)
+        gui.text(format_value(hi), (pl / w + 3 / w, pt / h + 1 / h), font_size=11, color=PANEL_AXIS)
+        gui.text(format_value(lo), (pl / w + 3 / w, pb / h + 13 / h), font_size=11, color=PANEL_AXIS)
+        ts, vs = panel["live"]
+        ok = np.isfinite(np.asarray(vs, dtype=float))
+        if ok.sum() >= 2:
+            u = self.panel_to_unit(np.asarray(ts)[ok], np.asarray(vs)[ok], panel)
+            gui.lines(u[:-1], u[1:], radius=1.5, color=PANEL_LIVE)
+        if panel.get("record") is not None:
+            rt, rv = panel["record"]
+            keep = np.asarray(rt) <= panel["t_max"]
+            if keep.any():
+                u = self.panel_to_unit(np.asarray(rt)[keep], np.asarray(rv)[keep], panel)
+                gui.circles(u, radius=3, color=PANEL_RECORD)
 
     def _draw_gauges(self, gui):
         if not self.gauges:

@@ -336,6 +336,12 @@ class Scene:
         L += ["", "![pressure probes](pressures.png)", ""]
         return L
 
+    def experiment_overlay(self, s: dict) -> dict:
+        """What the live view draws of the experiment: {"points": [(t_from, t_to, x, y,
+        label)] measured points in the domain's coordinates, shown from t_from to t_to;
+        "records": {gauge name: (t, elevation above y = 0 [m])}}; {} for none."""
+        return {}
+
     def pressure_probes(self, s: dict) -> dict:
         """{name: (x, y)} of the points whose pressure the run records in pressures.csv
         (a Shepard average of the fluid within 2h): the setting `pressure_probes` where a

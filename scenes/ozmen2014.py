@@ -301,6 +301,16 @@ class Ozmen2014(Scene):
             t2.append(row)
         return t1, t2
 
+    def experiment_overlay(self, s):
+        """Table 1's points at (x, h) from T - 1.5 to T + 0.5 (about 0.24 s before and 0.08 s
+        after), and Table 2's measured level as each gauge's record."""
+        h0 = s["h0"]
+        pts = [(self.t_of_T(s, T - 1.5), self.t_of_T(s, T + 0.5), xr * h0, hexp * h0,
+                f"T = {T:g}") for T, xr, hexp, _, _ in TABLE1]
+        rec = {name: (np.array([self.t_of_T(s, T)]), np.array([hexp * h0]))
+               for name, T, hexp, _, _ in TABLE2}
+        return {"points": pts, "records": rec}
+
     def metrics(self, s, run):
         t1, t2 = self.comparison(s, run)
         out = {}

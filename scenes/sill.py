@@ -341,6 +341,18 @@ class Sill(Scene):
                 "front": front}
 
     # ---------------------------------------------------------------- validation
+    def experiment_overlay(self, s):
+        """The measured depth records of the gauges (as elevations: depth + bed), and each
+        measured depth drawn at its gauge while it is due (within 0.25 s)."""
+        rec, pts = {}, []
+        gauges = self.gauges(s)
+        for name, (x, t, h) in measured_depths().items():
+            if name in gauges and abs(gauges[name] - x) < 1e-6:
+                bed = float(self.bed_elevation(s, x))
+                rec[name] = (t, h + bed)
+                pts += [(tk - 0.25, tk + 0.25, x, hk + bed, name) for tk, hk in zip(t, h)]
+        return {"points": pts, "records": rec}
+
     def depth_histories(self, s, run):
         """{gauge name: (t, depth)} from the run's gauges.csv."""
         if run.gauges is None or "t" not in run.gauges or len(run.gauges["t"]) == 0:

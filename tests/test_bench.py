@@ -1,5 +1,4 @@
 """isph bench: what it reports (counts and ratios), not how fast it is."""
-import pytest
 
 
 def test_scaling_table_ratios():

@@ -212,3 +212,97 @@ def test_gui_help_lists_the_keys(capsys):
     text = capsys.readouterr().out
     for key, what in KEYS:
         assert key in text and what in text
+
+
+class TankWithRecord:
+    """The tank at rest with one gauge, a measured level drawn at (0.3, 0.4) until
+    t = 1 s, and a record for the gauge (built on the hydrostatic scene)."""
+
+    @staticmethod
+    def make():
+        from scenes.hydrostatic import Hydrostatic
+
+        class Tank(Hydrostatic):
+            def gauges(self, s):
+                return {"mid": 0.3}
+
+            def experiment_overlay(self, s):
+                return {"points": [(0.0, 1.0, 0.3, 0.4, "level"), (5.0, 6.0, 0.1, 0.2, "later")],
+                        "records": {"mid": (np.array([0.0, 0.01, 0.02]),
+                                            np.array([0.4, 0.401, 0.4]))}}
+        return Tank()
+
+
+def colour_pixels(png_path, color, tol=30):
+    from matplotlib.image import imread
+    img = imread(png_path)[:, :, :3] * 255.0
+    want = np.array([(color >> 16) & 255, (color >> 8) & 255, color & 255], dtype=float)
+    rows, cols = np.nonzero(np.all(np.abs(img - want) <= tol, axis=2))
+    return cols, rows
+
+
+def test_gui_experiment_overlay_markers_panel_and_keys(xdisplay, tmp_path, monkeypatch):
+    # the measured point is drawn where the renderer maps it, only while it is due; the
+    # panel's live line lies inside the panel; h hides the panel, g cycles gauge -> probe
+    from app.render import MARKER_COLOR, PANEL_LIVE
+    monkeypatch.setenv("DISPLAY", xdisplay)
+    sc = TankWithRecord.make()
+    s = sc.resolve({**COARSE, "t_end": 0.05})
+    app = GuiApp(sc, s, steps_per_frame=2, screenshot_dir=str(tmp_path), field="kind",
+                 out=io.StringIO(), step_budget_s=None)
+    try:
+        for _ in range(4):
+            app.frame()
+        assert [k for k, _, _ in app.overlay.items] == ["gauge", "probe"]
+        assert len(app.overlay.history["mid"][0]) == 4
+        app.handle_key("s")
+        app.frame()
+        shot = app.screenshots[-1]
+        cols, rows = colour_pixels(shot, MARKER_COLOR)
+        mx, my = app.renderer.to_image_pixels([[0.3, 0.4]])[0]
+        near = (np.abs(cols - mx) <= app.renderer.MARKER_PX + 2) & \
+            (np.abs(rows - my) <= app.renderer.MARKER_PX + 2)
+        assert near.sum() >= 20                        # the marker, a filled disc
+        c0, c1, r0, r1 = app.renderer.panel_box_image()
+        in_panel = (cols >= c0 - 2) & (cols <= c1 + 2) & (rows >= r0 - 2) & (rows <= r1 + 2)
+        assert np.all(near | in_panel)                 # no marker of t = 5 s drawn; record in panel
+        gc, gr = colour_pixels(shot, PANEL_LIVE)
+        assert len(gc) >= 10
+        assert np.all((gc >= c0 - 2) & (gc <= c1 + 2) & (gr >= r0 - 2) & (gr <= r1 + 2))
+        assert app.handle_key("h") == "panel" and not app.overlay.visible
+        app.handle_key("s")
+        app.frame()
+        gc2, _ = colour_pixels(app.screenshots[-1], PANEL_LIVE)
+        assert len(gc2) == 0                           # hidden
+        app.handle_key("h")
+        assert app.handle_key("g") == "next_gauge" and app.overlay.current[1] == "bed_middle"
+        assert app.overlay.frame(app.solver.t)["panel"]["title"].startswith("bed_middle (pressure")
+        app.handle_key("g")
+        assert app.overlay.current[1] == "mid"
+        app.handle_key("r")                            # a restart starts the histories over
+        app.frame()
+        assert len(app.overlay.history["mid"][0]) == 1
+    finally:
+        app.close()
+
+
+def test_recorded_frames_with_overlay(tmp_path):
+    # --record --overlay: the frames carry the measured point (headless ti.GUI, no display)
+    from app.recording import FrameRecorder
+    from app.render import MARKER_COLOR
+    from app.runner import run_scene
+    sc = TankWithRecord.make()
+    s = sc.resolve({**COARSE, "t_end": 0.02})
+    out = str(tmp_path / "rec")
+    rec = FrameRecorder(fps=100, make_video=False, field="kind", overlay=True)
+    run_scene(sc, s, out, force=True, quiet=True, threads=1, attach=[rec], make_report=False)
+    frames = sorted(f for f in os.listdir(os.path.join(out, "frames")) if f.endswith(".png"))
+    assert frames
+    cols, rows = colour_pixels(os.path.join(out, "frames", frames[-1]), MARKER_COLOR)
+    mx, my = rec.renderer.to_image_pixels([[0.3, 0.4]])[0]
+    assert np.sum((np.abs(cols - mx) <= 7) & (np.abs(rows - my) <= 7)) >= 20
+    plain = FrameRecorder(fps=100, make_video=False, field="kind")
+    out2 = str(tmp_path / "plain")
+    run_scene(sc, s, out2, force=True, quiet=True, threads=1, attach=[plain], make_report=False)
+    f2 = sorted(f for f in os.listdir(os.path.join(out2, "frames")) if f.endswith(".png"))
+    assert len(colour_pixels(os.path.join(out2, "frames", f2[-1]), MARKER_COLOR)[0]) == 0

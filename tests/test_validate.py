@@ -1,0 +1,61 @@
+"""isph validate: N runs a case that differ at round-off level, their statistics, reuse."""
+import json
+import os
+
+import numpy as np
+import pytest
+
+
+def test_statistics():
+    from app.validate import statistics
+    st = statistics([1.0, 2.0, None, 4.0])
+    assert st["n"] == 3 and st["mean"] == pytest.approx(7 / 3)
+    assert st["sd"] == pytest.approx(np.std([1.0, 2.0, 4.0], ddof=1))
+    assert (st["min"], st["max"]) == (1.0, 4.0)
+    assert statistics([None])["mean"] is None
+
+
+def test_perturbation_moves_fluid_only():
+    from app.runner import perturb_fluid
+    from scenes import get_scene
+    sc = get_scene("hydrostatic")
+    s = sc.resolve({"dx": 0.05})
+    a, b = sc.create_particles(s), sc.create_particles(s)
+    perturb_fluid(b, 1e-6, 3)
+    f = a.kind == 0
+    d = b.x - a.x
+    assert np.all(d[~f] == 0.0)
+    assert 0.3e-6 * s["dx"] < np.std(d[f]) < 3e-6 * s["dx"]
+    c = sc.create_particles(s)
+    perturb_fluid(c, 1e-6, 3)
+    assert np.array_equal(b.x, c.x)             # the seed decides
+
+
+def test_validate_two_cases_and_reuse(tmp_path, capsys):
+    from app.cli import main
+    out = str(tmp_path / "val")
+    args = ["validate", "--cases", "hydrostatic,martin_moyce", "--repeat", "2", "--set",
+            "t_end=0.03", "--out", out]
+    assert main(args) == 0
+    r = json.load(open(os.path.join(out, "validation.json")))
+    assert r["repeat"] == 2 and set(r["cases"]) == {"hydrostatic", "martin_moyce"}
+    hs = r["cases"]["hydrostatic"]
+    assert [x["status"] for x in hs["runs"]] == ["finished", "finished"]
+    m = hs["measures"]["pressure_rms_error"]
+    assert m["n"] == 2 and len(m["values"]) == 2 and 0.0 < m["mean"] < 10.0   # per cent
+    seeds = []
+    for k in range(2):
+        import yaml
+        cfg = yaml.safe_load(open(os.path.join(out, "runs", "hydrostatic", f"r{k}", "config.yaml")))
+        seeds.append((cfg["settings"]["seed"], cfg["settings"]["perturbation"]))
+    assert seeds == [(0, 1e-6), (1, 1e-6)]
+    md = open(os.path.join(out, "validation.md")).read()
+    assert "| measure | unit | mean | sd |" in md and "Martin & Moyce" in md
+    capsys.readouterr()
+    assert main(args) == 0                      # the second time nothing runs
+    assert "4 already done, 0 to run" in capsys.readouterr().out
+
+
+def test_validate_refuses_an_unknown_case(tmp_path):
+    from app.cli import main
+    assert main(["validate", "--cases", "nope", "--out", str(tmp_path / "v")]) == 2
