@@ -73,9 +73,9 @@ CASES = [
     Case("sill", "sill", "Dam break over a sill into a pool, closed flume",
          {"quick": {"dx": 0.05, "t_end": 12.0}, "paper": {"dx": 0.025, "t_end": 40.0}},
          [Measure("G4_rms_depth_error_m", "G4 depth, RMS error", "m",
-                  "measured depths (scenes/data/sill_test_gauges.csv)"),
+                  "measured depths (scenes/data/sill_test_gauges_G4_G20.csv)"),
           Measure("G20_rms_depth_error_m", "G20 depth, RMS error", "m",
-                  "measured depths (scenes/data/sill_test_gauges.csv)")] + PRESSURE_MEASURES),
+                  "measured depths (scenes/data/sill_test_gauges_G4_G20.csv)")] + PRESSURE_MEASURES),
 ]
 
 QUALITY_REPEAT = {"quick": 3, "paper": 3}
