@@ -123,8 +123,7 @@ class GuiApp:
     def restart(self):
         if self.solver.step_count:
             reset_solver(self.solver, self.ps)
-        if hasattr(self, "overlay"):
-            self.overlay.reset()
+        self.overlay.reset()
         self.info = None
         self.error = None
         self.finished = False

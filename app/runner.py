@@ -18,6 +18,7 @@ from app.pressure_field import probe_pressures, run_quality
 from app.report_context import ReportContext
 from app.output import CsvStream, read_csv, snapshot_arrays, write_json, write_npz, write_yaml
 from app.simulation import BlowUp, IterationInterval, Simulation, TimeInterval, WallInterval
+from kernels.particles import FLUID
 from scenes.base import SOLVER_KEYS
 
 LOG_COLUMNS = ["step", "t", "dt", "cg_iterations", "cg_residual", "cg_converged", "n_fluid",
@@ -81,7 +82,7 @@ def perturb_fluid(ps, perturbation: float, seed: int):
     round-off-sized change that makes repeated runs differ as round-off does)."""
     if not perturbation:
         return
-    f = ps.kind == 0
+    f = ps.kind == FLUID
     rng = np.random.default_rng(seed)
     ps.x[f] += rng.normal(0.0, perturbation * ps.dx, size=(int(f.sum()), 2))
 

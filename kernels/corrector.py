@@ -30,6 +30,8 @@ class PressureCorrector:
         self.N = state.N
         self.gradient = PRESSURE_GRADIENTS[prm.pressure_gradient]
         self.trapezoid = 1 if prm.position_update == "trapezoid" else 0
+        # the particles' accelerations are read only by the extrapolated free-surface value
+        self.record_acc = 1 if prm.free_surface_pressure == "extrapolated" else 0
         self.h, self.mass, self.rho0 = state.h, state.mass, state.rho0
         self.x, self.v, self.xs, self.vs = state.x, state.v, state.xs, state.vs
         self.p, self.rho_star, self.acc = state.p, state.rho_star, state.acc
@@ -44,7 +46,7 @@ class PressureCorrector:
 
     def correct(self, dt: float) -> float:
         """The corrector; returns the largest fluid speed."""
-        self._corrector(dt, self.gradient, self.trapezoid)
+        self._corrector(dt, self.gradient, self.trapezoid, self.record_acc)
         return float(self.max_speed[None])
 
     @ti.func
@@ -88,7 +90,7 @@ class PressureCorrector:
         return gp / rho0
 
     @ti.kernel
-    def _corrector(self, dt: ti.f64, corrected: ti.i32, trapezoid: ti.i32):
+    def _corrector(self, dt: ti.f64, corrected: ti.i32, trapezoid: ti.i32, record_acc: ti.i32):
         """u_{t+1} = u* - (1/rho) grad p dt; r_{t+1} = r_t + (u_{t+1} + u_t)/2 dt (eq. 19)."""
         m = self.mass[None]
         self.max_speed[None] = 0.0
@@ -122,7 +124,8 @@ class PressureCorrector:
                                     hit = 1
                 if hit == 1:
                     self.contacts[None] += 1
-                self.acc[i] = (vnew - self.v[i]) / dt     # for the free-surface pressure
+                if record_acc == 1:                 # for the free-surface pressure
+                    self.acc[i] = (vnew - self.v[i]) / dt
                 if trapezoid == 1 and hit == 0:     # eq. 19 as printed
                     self.x[i] = self.x[i] + 0.5 * (vnew + self.v[i]) * dt
                 else:                  # r* + du** dt: the positions the PPE made density-invariant

@@ -138,23 +138,6 @@ class ISPHSolver:
         self.removed_total = 0
         self.load(ps)
 
-    # the step-size memory of the viscosity (eq. 20's viscous criterion reads it)
-    @property
-    def last_nu_t(self):
-        return self.predictor.last_nu_t
-
-    @last_nu_t.setter
-    def last_nu_t(self, v):
-        self.predictor.last_nu_t = v
-
-    @property
-    def last_nu_wall(self):
-        return self.predictor.last_nu_wall
-
-    @last_nu_wall.setter
-    def last_nu_wall(self, v):
-        self.predictor.last_nu_wall = v
-
     # ------------------------------------------------------------------ state I/O
     def load(self, ps: ParticleSet):
         """Copy a particle set into the fields (also used to restart)."""
@@ -177,8 +160,8 @@ class ISPHSolver:
                     step_count=np.int64(self.step_count), last_accel=np.float64(self.last_accel),
                     last_vmax=np.float64(np.nan if self.last_vmax is None else self.last_vmax),
                     removed_total=np.int64(self.removed_total), n=np.int64(self.N),
-                    last_nu_t=np.float64(self.last_nu_t),
-                    last_nu_wall=np.float64(self.last_nu_wall))
+                    last_nu_t=np.float64(self.predictor.last_nu_t),
+                    last_nu_wall=np.float64(self.predictor.last_nu_wall))
 
     def restore(self, ck: dict):
         """Load a checkpoint() of a solver built from the same particle set."""
@@ -191,8 +174,8 @@ class ISPHSolver:
         self.t = float(ck["t"])
         self.step_count = int(ck["step_count"])
         self.last_accel = float(ck["last_accel"])
-        self.last_nu_t = float(ck.get("last_nu_t", 0.0))   # older checkpoints: laminar
-        self.last_nu_wall = float(ck.get("last_nu_wall", 0.0))
+        self.predictor.last_nu_t = float(ck.get("last_nu_t", 0.0))   # older checkpoints: laminar
+        self.predictor.last_nu_wall = float(ck.get("last_nu_wall", 0.0))
         lv = float(ck["last_vmax"])
         self.last_vmax = None if math.isnan(lv) else lv
         self.removed_total = int(ck["removed_total"])
@@ -291,14 +274,14 @@ class ISPHSolver:
         cands = [prm.dt_max]
         if vmax > 0:
             cands.append(prm.courant * self.dx / vmax)
-        nu = prm.nu + self.last_nu_t     # with turbulence: the last step's largest nu + nu_t
+        nu = prm.nu + self.predictor.last_nu_t     # with turbulence: the last step's largest nu + nu_t
         if nu > 0:
             cands.append(prm.viscous_coef * self.dx ** 2 / nu)
-        if self.last_nu_wall > 0:
+        if self.predictor.last_nu_wall > 0:
             # the log-law wall term acts on fluid-wall pairs only: a decay du/dt = -lambda u
             # with lambda <= nu_wall K / dx (K dx = 0.92 at h = 1.2 dx), stable for
             # lambda dt < 2; 0.5 dx^2/nu_wall keeps lambda dt below 0.5
-            cands.append(0.5 * self.dx ** 2 / self.last_nu_wall)
+            cands.append(0.5 * self.dx ** 2 / self.predictor.last_nu_wall)
         if self.last_accel > 0:
             cands.append(prm.force_coef * math.sqrt(self.h_val / self.last_accel))
         if prm.surface_coef > 0 and prm.g > 0:
@@ -321,11 +304,11 @@ class ISPHSolver:
         cands = [math.inf]
         if vmax > 0:
             cands.append(self.COURANT_LIMIT * self.dx / vmax)
-        nu = prm.nu + self.last_nu_t
+        nu = prm.nu + self.predictor.last_nu_t
         if nu > 0:
             cands.append(0.5 * self.dx ** 2 / nu)
-        if self.last_nu_wall > 0:
-            cands.append(1.0 * self.dx ** 2 / self.last_nu_wall)
+        if self.predictor.last_nu_wall > 0:
+            cands.append(1.0 * self.dx ** 2 / self.predictor.last_nu_wall)
         if self.last_accel > 0:
             cands.append(prm.force_coef * math.sqrt(self.h_val / self.last_accel))
         return min(cands)

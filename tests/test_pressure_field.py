@@ -9,6 +9,7 @@ import pytest
 
 from kernels.particles import DUMMY, FLUID
 from kernels.sph_kernel import dwdr_numpy, w_numpy
+from ppe_helpers import step_to_ppe
 
 G, RHO0 = 9.81, 1000.0
 
@@ -102,20 +103,11 @@ def tank_solver(**over):
     return ISPHSolver(ps, SolverParams(h_over_dx=s["h_over_dx"], **over)), s, ps
 
 
-def prepare_rows(sol, dt):
-    sol.build_neighbours(sol.x)
-    sol.summation_density(sol.x, sol.rho)
-    sol.predict(dt)
-    sol.summation_density(sol.xs, sol.rho_star)
-    sol.classify()
-    sol.assemble_ppe(dt)
-
-
 def test_extrapolated_surface_value_at_rest(ti_debug):
     # Law: at rest (a = 0) a top-row particle of a tank takes p = rho0 g dx/2, the pressure
     # half a spacing below the water's surface; the default keeps the paper's p = 0
     sol, s, ps = tank_solver(free_surface_pressure="extrapolated")
-    prepare_rows(sol, 0.001)
+    step_to_ppe(sol, 0.001)
     fs = sol.free_surface.to_numpy() == 1
     y = sol.xs.to_numpy()[:, 1]
     top = fs & (ps.kind == FLUID) & (np.abs(y - y[ps.kind == FLUID].max()) < 1e-9)
@@ -129,7 +121,7 @@ def test_extrapolated_surface_value_at_rest(ti_debug):
     ok = sol.solve_pressure(1e-10, 5000)[2]
     assert ok and np.allclose(sol.p.to_numpy()[fs], pk[fs])      # Dirichlet values kept
     sol0, _, _ = tank_solver()
-    prepare_rows(sol0, 0.001)
+    step_to_ppe(sol0, 0.001)
     assert np.all(sol0.particle_state.p_known.to_numpy() == 0.0)
 
 
@@ -144,7 +136,7 @@ def test_divergence_source_against_its_formula(ti_debug):
     f = ps.kind == FLUID
     v[f] = rng.normal(0.0, 0.05, (f.sum(), 2))
     sol.v.from_numpy(v)
-    prepare_rows(sol, dt)
+    step_to_ppe(sol, dt)
     xs, vs = sol.xs.to_numpy(), sol.vs.to_numpy()
     rho, kind = sol.rho.to_numpy(), sol.kind.to_numpy()
     unknown = sol.unknown.to_numpy() == 1
@@ -177,7 +169,7 @@ def test_density_source_is_the_default_and_unchanged(ti_debug):
     # the paper's eq. 17 row: V_i ((rho* - rho_t) + alpha (rho_t - rho_lat)) / (rho0 dt^2)
     dt = 0.002
     sol, s, ps = tank_solver()
-    prepare_rows(sol, dt)
+    step_to_ppe(sol, dt)
     rho, rs = sol.rho.to_numpy(), sol.rho_star.to_numpy()
     kind, unknown = sol.kind.to_numpy(), sol.unknown.to_numpy() == 1
     rhs = sol.ppe.rhs.to_numpy()

@@ -4,6 +4,7 @@ import pytest
 
 from kernels.particles import DUMMY, FLUID, WALL, ParticleSet
 from kernels.sph_kernel import dwdr_numpy
+from ppe_helpers import step_to_ppe
 
 DT = 0.002
 
@@ -121,17 +122,6 @@ def test_neighbour_overflow_raises(ti_debug):
 
 
 # ---------------------------------------------------------------- the PPE of one step
-def assemble_ppe(sol, dt):
-    sol.build_neighbours(sol.x)
-    sol.summation_density(sol.x, sol.rho)
-    sol.predict(dt)
-    sol.summation_density(sol.xs, sol.rho_star)
-    sol.classify()
-    sol.ppe.compress_dummies()
-    sol.ppe.assemble_rows(dt, 0, 0)
-    sol.ppe.contract_dummies(0)
-
-
 def dense_matrix(sol):
     """Row i of the PPE: diag_i p_i - sum_k coef_ik p_col(ik) (duplicate columns summed)."""
     n = sol.N
@@ -155,8 +145,7 @@ def ppe(ti_debug):
     s = sc.resolve({"dx": 0.05})
     ps = sc.create_particles(s)
     sol = ISPHSolver(ps, SolverParams(h_over_dx=s["h_over_dx"]))
-    assemble_ppe(sol, DT)
-    assert sol.ppe.overflow[None] == 0, "PPE row overflow"
+    step_to_ppe(sol, DT)          # raises SolverError on a PPE row overflow
     A, unknown = dense_matrix(sol)
     idx = np.flatnonzero(unknown)
     return dict(sol=sol, A=A, unknown=unknown, idx=idx, Au=A[np.ix_(idx, idx)],
