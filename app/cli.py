@@ -92,7 +92,7 @@ def cmd_scenes(a):
 def cmd_bench(a):
     from app.bench import run_bench
     return run_bench(steps=a.steps, arch=a.arch, threads=a.threads, sizes=a.dx,
-                     cg_tol=a.cg_tol)
+                     cg_tol=a.cg_tol, preconditioners=a.preconditioner)
 
 
 def cmd_report(a):
@@ -141,6 +141,9 @@ def build_parser():
     b.add_argument("--steps", type=int, default=40)
     b.add_argument("--dx", type=float, action="append", help="spacings (default 0.014, 0.007, 0.0035: about 6k, 24k, 96k fluid particles)")
     b.add_argument("--cg-tol", type=float, default=1e-6)
+    b.add_argument("--preconditioner", action="append", choices=["jacobi", "multigrid", "none"],
+                   help="CG preconditioners to compare, side by side in one process "
+                   "(default: jacobi and multigrid)")
     b.add_argument("--arch", default="cpu", choices=["cpu", "cuda", "gpu", "vulkan"])
     b.add_argument("--threads", type=int, default=None)
     b.set_defaults(fn=cmd_bench)

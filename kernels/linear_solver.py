@@ -4,7 +4,8 @@ in the sense that the matrix is never formed globally: the operator is the PPE's
 Own implementation (ti.linalg.MatrixFreeCG rebuilds its kernels every call): persistent
 work vectors, a warm start from the last pressure, the single-reduction form of Chronopoulos
 & Gear (1989), several iterations per kernel launch.  Preconditioners: Jacobi (1/diag) or
-none (the cg_preconditioner setting).
+none, or the background-cell multigrid V-cycle of kernels/multigrid.py (the
+cg_preconditioner setting).
 """
 
 import math
@@ -12,6 +13,8 @@ import math
 import numpy as np
 import taichi as ti
 
+from .multigrid import CellMultigrid
+from .neighbours import NeighbourGrid
 from .ppe import PressurePoisson
 from .state import ParticleState, scalar_field
 
@@ -21,7 +24,7 @@ class ConjugateGradient:
     """Solves A p = b for the state's pressure on the rows that carry an unknown."""
 
     def __init__(self, state: ParticleState, ppe: PressurePoisson, preconditioner: str = "jacobi",
-                 batch: int = 8):
+                 batch: int = 8, grid: NeighbourGrid | None = None):
         fp = state.fp
         n = self.N = state.N
         self.p, self.unknown, self.p_known = state.p, state.unknown, state.p_known
@@ -41,6 +44,12 @@ class ConjugateGradient:
         self.cg_r2 = ti.field(ti.f64, shape=())
         self.cg_beta = ti.field(ti.f64, shape=())
         self.cg_batch = batch    # CG iterations per kernel launch
+        self.multigrid = None
+        if preconditioner == "multigrid":
+            if grid is None:
+                raise ValueError("cg_preconditioner 'multigrid' needs the neighbour grid")
+            self.multigrid = CellMultigrid(state, ppe, grid)
+            self.cg_batch = 1    # a V-cycle is ~20 loops: one iteration a launch
 
     @ti.kernel
     def _matvec(self, src: ti.template(), dst: ti.template()) -> ti.f64:
@@ -153,6 +162,73 @@ class ConjugateGradient:
                     else:
                         self.cg_done[None] = 2      # breakdown: not SPD here
 
+    @ti.kernel
+    def _cg_start_mg(self):
+        """As _cg_start with u = M r by the multigrid V-cycle."""
+        for i in range(self.N):
+            ri = 0.0
+            if self.unknown[i] == 1:
+                ri = self.rhs[i] - self.cg_q[i]
+            self.cg_r[i] = ri
+            self.cg_d[i] = 0.0
+            self.cg_s[i] = 0.0
+            self.multigrid.presmooth(i, ri)
+        self.multigrid.vcycle(self.cg_r, self.cg_u, self.cg_done)
+        self.cg_rr[None] = 0.0
+        self.cg_dq[None] = 0.0
+        self.cg_r2[None] = 0.0
+        for i in range(self.N):
+            if self.unknown[i] == 1:
+                w = self.row_apply(i, self.cg_u)
+                self.cg_q[i] = w
+                self.cg_rr[None] += ti.cast(self.cg_r[i] * self.cg_u[i], ti.f64)
+                self.cg_dq[None] += ti.cast(w * self.cg_u[i], ti.f64)
+                self.cg_r2[None] += ti.cast(self.cg_r[i] * self.cg_r[i], ti.f64)
+            else:
+                self.cg_q[i] = 0.0
+
+    @ti.kernel
+    def _cg_iterations_mg(self, n_iter: ti.template()):
+        """As _cg_iterations with u = M r by the multigrid V-cycle between the update of r
+        and the product w = A u."""
+        for _ in ti.static(range(n_iter)):
+            for i in range(self.N):
+                if self.cg_done[None] == 0 and self.unknown[i] == 1:
+                    pi = self.cg_u[i] + self.cg_beta[None] * self.cg_d[i]
+                    si = self.cg_q[i] + self.cg_beta[None] * self.cg_s[i]
+                    self.cg_d[i] = pi
+                    self.cg_s[i] = si
+                    self.p[i] += self.cg_alpha[None] * pi
+                    ri = self.cg_r[i] - self.cg_alpha[None] * si
+                    self.cg_r[i] = ri
+                    self.multigrid.presmooth(i, ri)
+            self.multigrid.vcycle(self.cg_r, self.cg_u, self.cg_done)
+            gamma_old = self.cg_rr[None]
+            if self.cg_done[None] == 0:
+                self.cg_rr[None] = 0.0
+                self.cg_dq[None] = 0.0
+                self.cg_r2[None] = 0.0
+            for i in range(self.N):
+                if self.cg_done[None] == 0 and self.unknown[i] == 1:
+                    w = self.row_apply(i, self.cg_u)
+                    self.cg_q[i] = w
+                    self.cg_rr[None] += ti.cast(self.cg_r[i] * self.cg_u[i], ti.f64)
+                    self.cg_dq[None] += ti.cast(w * self.cg_u[i], ti.f64)
+                    self.cg_r2[None] += ti.cast(self.cg_r[i] * self.cg_r[i], ti.f64)
+            if self.cg_done[None] == 0:
+                self.cg_iters[None] += 1
+                gamma = self.cg_rr[None]
+                if self.cg_r2[None] <= self.cg_target2[None] or self.cg_iters[None] >= self.cg_cap[None]:
+                    self.cg_done[None] = 1
+                else:
+                    beta = gamma / gamma_old
+                    den = self.cg_dq[None] - beta * gamma / self.cg_alpha[None]
+                    if den > 0.0:
+                        self.cg_beta[None] = beta
+                        self.cg_alpha[None] = gamma / den
+                    else:
+                        self.cg_done[None] = 2      # breakdown: not SPD here
+
     def solve(self, tol: float, max_iter: int):
         """Conjugate gradients on A p = b, warm-started from the current p.
         Returns (iterations, relative residual |r|/|b|, converged)."""
@@ -162,7 +238,13 @@ class ConjugateGradient:
             self._zero_unknowns()
             return 0, 0.0, True
         self._matvec(self.p, self.cg_q)
-        self._cg_start()
+        mg = self.multigrid
+        if mg is not None:
+            mg.build()
+            self.cg_done[None] = 0
+            self._cg_start_mg()
+        else:
+            self._cg_start()
         rr, wr = self.cg_rr[None], self.cg_dq[None]
         r2 = self.cg_r2[None]
         self.cg_target2[None] = (tol * tol) * bb
@@ -175,7 +257,10 @@ class ConjugateGradient:
             self.cg_alpha[None] = rr / wr
             self.cg_beta[None] = 0.0
         while self.cg_done[None] == 0:
-            self._cg_iterations(self.cg_batch)
+            if mg is not None:
+                self._cg_iterations_mg(self.cg_batch)
+            else:
+                self._cg_iterations(self.cg_batch)
         it = int(self.cg_iters[None])
         res = math.sqrt(max(self.cg_r2[None], 0.0) / bb)
         return it, res, bool(res <= tol)

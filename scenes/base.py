@@ -181,7 +181,9 @@ ENGINE_SETTINGS = {
     "n_dummy": Spec("int", "dummy rows outside each wall row", min=1, max=4),
     "wall_contact": Spec("float", "wall contact distance in dx: a particle nearer a wall "
                          "particle loses its closing velocity (0 disables)", min=0.0, max=1.0),
-    "cg_preconditioner": Spec("str", "CG preconditioner", choices=["jacobi", "none"]),
+    "cg_preconditioner": Spec("str", "CG preconditioner: jacobi (1/diagonal), multigrid "
+                              "(aggregation V-cycle on the background cells) or none",
+                              choices=["jacobi", "multigrid", "none"]),
     "shifting": Spec("float", "particle shifting coefficient A (D = A h |u| dt); 0 disables",
                      min=0.0, max=10.0),
     "max_neighbours": Spec("int", "neighbour list capacity per particle", min=16, max=512),

@@ -4,7 +4,7 @@ import pytest
 
 from kernels.particles import DUMMY, FLUID, WALL, ParticleSet
 from kernels.sph_kernel import dwdr_numpy
-from ppe_helpers import step_to_ppe
+from ppe_helpers import dense_matrix, step_to_ppe
 
 DT = 0.002
 
@@ -122,21 +122,6 @@ def test_neighbour_overflow_raises(ti_debug):
 
 
 # ---------------------------------------------------------------- the PPE of one step
-def dense_matrix(sol):
-    """Row i of the PPE: diag_i p_i - sum_k coef_ik p_col(ik) (duplicate columns summed)."""
-    n = sol.N
-    unknown = sol.unknown.to_numpy() == 1
-    diag = sol.ppe.diag.to_numpy()
-    cnt = sol.ppe.row_count.to_numpy()
-    col = sol.ppe.row_col.to_numpy()
-    coef = sol.ppe.row_coef.to_numpy()
-    A = np.zeros((n, n))
-    for i in np.flatnonzero(unknown):
-        A[i, i] += diag[i]
-        np.add.at(A[i], col[i, :cnt[i]], -coef[i, :cnt[i]])
-    return A, unknown
-
-
 @pytest.fixture(scope="module")
 def ppe(ti_debug):
     from kernels.solver import ISPHSolver, SolverParams
