@@ -1,5 +1,6 @@
 """`isph bench`: per-phase time per step of the ISPH step on a dam break of the source paper's
-shape (a 4.65 m x 0.25 m column; 332 x 18 = 5,976 fluid particles at l0 = 0.014 m)."""
+shape (a 4.65 m x 0.25 m column; 332 x 18 = 5,976 fluid particles at l0 = 0.014 m), or on
+any scene at its own settings (`--scene`, e.g. the open-end hump)."""
 from __future__ import annotations
 
 import time
@@ -9,13 +10,19 @@ import numpy as np
 PHASES = ["neighbours", "predictor", "density", "ppe_setup", "cg", "corrector"]
 
 
+PAPER_DAMBREAK = {"column_width": 4.65, "column_height": 0.25, "tank_length": 8.9,
+                  "tank_height": 0.3, "gauges": []}
+
+
 def bench_case(dx, steps, arch="cpu", threads=None, cg_tol=1e-6, warmup=5, precision="f64",
-               preconditioner="jacobi"):
+               preconditioner="jacobi", scene=None):
+    """`steps` timed steps after `warmup` of the paper-shaped dam break, or of `scene` (a
+    scene name) at its own settings but dx, cg_tol, precision and the preconditioner."""
     from app.runner import make_solver
-    from scenes.dambreak import DamBreak
-    sc = DamBreak()
-    s = sc.resolve({"column_width": 4.65, "column_height": 0.25, "tank_length": 8.9,
-                    "tank_height": 0.3, "gauges": [], "dx": dx, "cg_tol": cg_tol,
+    from scenes import get_scene
+    sc = get_scene(scene or "dambreak")
+    own = {} if scene else dict(PAPER_DAMBREAK)
+    s = sc.resolve({**own, "dx": dx, "cg_tol": cg_tol,
                     "precision": precision, "cg_preconditioner": preconditioner})
     solver, ps, used = make_solver(sc, s, arch=arch, threads=threads)
     for _ in range(warmup):            # compile, and let the collapse start
@@ -39,17 +46,21 @@ def bench_case(dx, steps, arch="cpu", threads=None, cg_tol=1e-6, warmup=5, preci
 
 
 def run_bench(steps=40, arch="cpu", threads=None, sizes=None, cg_tol=1e-6,
-              preconditioners=None):
+              preconditioners=None, scene=None):
     sizes = sizes or [0.014, 0.007, 0.0035]
     preconditioners = preconditioners or ["jacobi", "multigrid"]
-    print(f"isph bench: dam break, column 4.65 m x 0.25 m, {steps} timed steps after 5 warm-up "
+    if scene:
+        from scenes import get_scene
+        get_scene(scene)                 # an unknown name stops here, before any output
+    what = f"scene {scene} (its own settings)" if scene else "dam break, column 4.65 m x 0.25 m"
+    print(f"isph bench: {what}, {steps} timed steps after 5 warm-up "
           f"steps, CG tolerance {cg_tol:g}, arch {arch}, preconditioners "
           f"{', '.join(preconditioners)} (one process)")
     rows = []
     for dx in sizes:
         for pre in preconditioners:
             r = bench_case(dx, steps, arch=arch, threads=threads, cg_tol=cg_tol,
-                           preconditioner=pre)
+                           preconditioner=pre, scene=scene)
             rows.append(r)
             print(f"\nl0 = {dx} m, {pre}: {r['n_fluid']} fluid particles ({r['n_total']} with walls)")
             print(f"  time per step      {r['ms_per_step']:8.2f} ms")

@@ -43,13 +43,14 @@ class ConjugateGradient:
         self.cg_alpha = ti.field(ti.f64, shape=())
         self.cg_r2 = ti.field(ti.f64, shape=())
         self.cg_beta = ti.field(ti.f64, shape=())
+        self.cg_bb = ti.field(ti.f64, shape=())
         self.cg_batch = batch    # CG iterations per kernel launch
         self.multigrid = None
         if preconditioner == "multigrid":
             if grid is None:
                 raise ValueError("cg_preconditioner 'multigrid' needs the neighbour grid")
             self.multigrid = CellMultigrid(state, ppe, grid)
-            self.cg_batch = 1    # a V-cycle is ~20 loops: one iteration a launch
+            self.cg_batch = 2    # an iteration with its V-cycle is ~12 loops
 
     @ti.kernel
     def _matvec(self, src: ti.template(), dst: ti.template()) -> ti.f64:
@@ -65,43 +66,30 @@ class ConjugateGradient:
         return acc
 
     @ti.kernel
-    def _set_knowns(self):
-        """Particles without an unknown take their Dirichlet value (0 but on an
-        extrapolated free surface)."""
-        for i in range(self.N):
-            if self.unknown[i] == 0:
-                self.p[i] = self.p_known[i]
-
-    @ti.kernel
     def _zero_unknowns(self):
         for i in range(self.N):
             if self.unknown[i] == 1:
                 self.p[i] = 0.0
 
-    @ti.kernel
-    def _dot_rhs(self) -> ti.f64:
-        acc = 0.0
+    @ti.func
+    def _prologue(self):
+        """Dirichlet values on the knowns, |b|^2 into cg_bb, q = A p (the warm start)."""
+        for i in range(self.N):
+            if self.unknown[i] == 0:
+                self.p[i] = self.p_known[i]
+        self.cg_bb[None] = 0.0
         for i in range(self.N):
             if self.unknown[i] == 1:
-                acc += ti.cast(self.rhs[i] * self.rhs[i], ti.f64)
-        return acc
+                self.cg_bb[None] += ti.cast(self.rhs[i] * self.rhs[i], ti.f64)
+        for i in range(self.N):
+            q = 0.0
+            if self.unknown[i] == 1:
+                q = self.row_apply(i, self.p)
+            self.cg_q[i] = q
 
-    @ti.kernel
-    def _cg_start(self):
-        """r = b - A p (A p is in cg_q), u = M^-1 r, direction vectors zero; then
-        w = A u (in cg_q), gamma = r.u, delta = w.u, and |r|^2 in cg_r2."""
-        for i in range(self.N):
-            ri = 0.0
-            mi = 1.0
-            if self.unknown[i] == 1:
-                ri = self.rhs[i] - self.cg_q[i]
-                if self.jacobi[None] == 1 and self.diag[i] > 0.0:
-                    mi = 1.0 / self.diag[i]
-            self.minv[i] = mi
-            self.cg_r[i] = ri
-            self.cg_u[i] = mi * ri
-            self.cg_d[i] = 0.0
-            self.cg_s[i] = 0.0
+    @ti.func
+    def _first_product(self):
+        """w = A u (in cg_q), gamma = r.u, delta = w.u, |r|^2."""
         self.cg_rr[None] = 0.0
         self.cg_dq[None] = 0.0
         self.cg_r2[None] = 0.0
@@ -115,8 +103,70 @@ class ConjugateGradient:
             else:
                 self.cg_q[i] = 0.0
 
+    @ti.func
+    def _epilogue(self, tol2, cap):
+        """The stopping target and the first step length.  cg_done: 0 iterate, 1 converged
+        at the warm start, 3 no right-hand side (p = 0), 4 breakdown at the start."""
+        bb = self.cg_bb[None]
+        self.cg_target2[None] = tol2 * bb
+        self.cg_cap[None] = cap
+        self.cg_iters[None] = 0
+        self.cg_beta[None] = 0.0
+        if bb == 0.0:
+            self.cg_done[None] = 3
+        elif self.cg_r2[None] <= tol2 * bb:
+            self.cg_done[None] = 1
+        elif not self.cg_dq[None] > 0.0:
+            self.cg_done[None] = 4
+        else:
+            self.cg_done[None] = 0
+            self.cg_alpha[None] = self.cg_rr[None] / self.cg_dq[None]
+
     @ti.kernel
-    def _cg_iterations(self, n_iter: ti.template()):
+    def _cg_begin(self, tol2: ti.f64, cap: ti.i32):
+        """The start of PCG in one launch: r = b - A p, u = M^-1 r (Jacobi or none), w = A u,
+        gamma, delta, the target and alpha."""
+        self._prologue()
+        for i in range(self.N):
+            ri = 0.0
+            mi = 1.0
+            if self.unknown[i] == 1:
+                ri = self.rhs[i] - self.cg_q[i]
+                if self.jacobi[None] == 1 and self.diag[i] > 0.0:
+                    mi = 1.0 / self.diag[i]
+            self.minv[i] = mi
+            self.cg_r[i] = ri
+            self.cg_u[i] = mi * ri
+            self.cg_d[i] = 0.0
+            self.cg_s[i] = 0.0
+        self._first_product()
+        self._epilogue(tol2, cap)
+
+    @ti.kernel
+    def _cg_begin_mg(self, tol2: ti.f64, cap: ti.i32):
+        """As _cg_begin with u = M r by the multigrid V-cycle."""
+        self._prologue()
+        self.cg_done[None] = 0
+        for i in range(self.N):
+            ri = 0.0
+            if self.unknown[i] == 1:
+                ri = self.rhs[i] - self.cg_q[i]
+            self.cg_r[i] = ri
+            self.cg_d[i] = 0.0
+            self.cg_s[i] = 0.0
+            self.multigrid.presmooth(i, ri)
+        self.multigrid.vcycle(self.cg_r, self.cg_u, self.cg_done)
+        self._first_product()
+        self._epilogue(tol2, cap)
+
+    @ti.kernel
+    def _cg_result(self) -> ti.types.vector(4, ti.f64):
+        """(cg_done, iterations, |r|^2, |b|^2) in one read."""
+        return ti.Vector([ti.cast(self.cg_done[None], ti.f64), ti.cast(self.cg_iters[None], ti.f64),
+                          self.cg_r2[None], self.cg_bb[None]])
+
+    @ti.kernel
+    def _cg_iterations(self, n_iter: ti.template()) -> ti.i32:
         """n_iter iterations of CG in the single-reduction form of Chronopoulos & Gear (1989):
         one matrix-vector product and both dot products in one loop, so an iteration is two
         parallel loops.  They all run in one launch (a launch costs ~10 us); top-level loops
@@ -161,34 +211,10 @@ class ConjugateGradient:
                         self.cg_alpha[None] = gamma / den
                     else:
                         self.cg_done[None] = 2      # breakdown: not SPD here
+        return self.cg_done[None]
 
     @ti.kernel
-    def _cg_start_mg(self):
-        """As _cg_start with u = M r by the multigrid V-cycle."""
-        for i in range(self.N):
-            ri = 0.0
-            if self.unknown[i] == 1:
-                ri = self.rhs[i] - self.cg_q[i]
-            self.cg_r[i] = ri
-            self.cg_d[i] = 0.0
-            self.cg_s[i] = 0.0
-            self.multigrid.presmooth(i, ri)
-        self.multigrid.vcycle(self.cg_r, self.cg_u, self.cg_done)
-        self.cg_rr[None] = 0.0
-        self.cg_dq[None] = 0.0
-        self.cg_r2[None] = 0.0
-        for i in range(self.N):
-            if self.unknown[i] == 1:
-                w = self.row_apply(i, self.cg_u)
-                self.cg_q[i] = w
-                self.cg_rr[None] += ti.cast(self.cg_r[i] * self.cg_u[i], ti.f64)
-                self.cg_dq[None] += ti.cast(w * self.cg_u[i], ti.f64)
-                self.cg_r2[None] += ti.cast(self.cg_r[i] * self.cg_r[i], ti.f64)
-            else:
-                self.cg_q[i] = 0.0
-
-    @ti.kernel
-    def _cg_iterations_mg(self, n_iter: ti.template()):
+    def _cg_iterations_mg(self, n_iter: ti.template()) -> ti.i32:
         """As _cg_iterations with u = M r by the multigrid V-cycle between the update of r
         and the product w = A u."""
         for _ in ti.static(range(n_iter)):
@@ -228,42 +254,33 @@ class ConjugateGradient:
                         self.cg_alpha[None] = gamma / den
                     else:
                         self.cg_done[None] = 2      # breakdown: not SPD here
+        return self.cg_done[None]
 
     def solve(self, tol: float, max_iter: int):
         """Conjugate gradients on A p = b, warm-started from the current p.
-        Returns (iterations, relative residual |r|/|b|, converged)."""
-        self._set_knowns()
-        bb = self._dot_rhs()
-        if bb == 0.0:
-            self._zero_unknowns()
-            return 0, 0.0, True
-        self._matvec(self.p, self.cg_q)
+        Returns (iterations, relative residual |r|/|b|, converged).  A launch and a read of
+        a field each cost tens of microseconds here: the start is one kernel, each batch of
+        iterations one kernel that returns the done flag, the result one read."""
         mg = self.multigrid
         if mg is not None:
             mg.build()
-            self.cg_done[None] = 0
-            self._cg_start_mg()
+            self._cg_begin_mg(tol * tol, max_iter)
         else:
-            self._cg_start()
-        rr, wr = self.cg_rr[None], self.cg_dq[None]
-        r2 = self.cg_r2[None]
-        self.cg_target2[None] = (tol * tol) * bb
-        self.cg_cap[None] = max_iter
-        self.cg_iters[None] = 0
-        self.cg_done[None] = 1 if r2 <= tol * tol * bb else 0
-        if not self.cg_done[None]:
-            if not wr > 0.0:
-                return 0, math.sqrt(r2 / bb), False
-            self.cg_alpha[None] = rr / wr
-            self.cg_beta[None] = 0.0
-        while self.cg_done[None] == 0:
+            self._cg_begin(tol * tol, max_iter)
+        done = self.cg_done[None]
+        while done == 0:
             if mg is not None:
-                self._cg_iterations_mg(self.cg_batch)
+                done = self._cg_iterations_mg(self.cg_batch)
             else:
-                self._cg_iterations(self.cg_batch)
-        it = int(self.cg_iters[None])
-        res = math.sqrt(max(self.cg_r2[None], 0.0) / bb)
-        return it, res, bool(res <= tol)
+                done = self._cg_iterations(self.cg_batch)
+        if done == 3:
+            self._zero_unknowns()
+            return 0, 0.0, True
+        _, it, r2, bb = self._cg_result()
+        res = math.sqrt(max(r2, 0.0) / bb)
+        if done == 4:
+            return 0, res, False
+        return int(it), res, bool(res <= tol)
 
     def true_residual(self) -> float:
         """|b - A p| / |b| recomputed from scratch (tests)."""
