@@ -76,7 +76,7 @@ class SolverParams:
     wall_wet_by_surface: bool = True  # a wall under free-surface fluid only carries an unknown
     shifting: float = 0.0           # A of particle shifting D = A h |u| dt (0: off; Lind: 2)
     wall_contact: float = 0.75    # in l0: closing speed removed within this of a wall (0: off)
-    cg_preconditioner: str = "jacobi"     # "jacobi", "multigrid" (kernels/multigrid.py) or "none"
+    cg_preconditioner: str = "multigrid"  # "multigrid" (kernels/multigrid.py), "jacobi" or "none"
     max_neighbours: int = DEFAULT_MAX_NEIGHBOURS  # capacity of a particle's neighbour list
     skin_over_dx: float = DEFAULT_SKIN_OVER_DX    # Verlet skin of the neighbour list, in l0
     negative_pressure: str = "keep"   # "keep" or "clip" (set p < 0 to 0 after the solve)

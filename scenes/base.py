@@ -219,7 +219,7 @@ ENGINE_DEFAULTS = {
     "position_update": "trapezoid", "nu": 1.0e-6,
     "turbulence": "none", "smagorinsky_cs": 0.12, "wall_shear": "no_slip", "wall_roughness": 0.0, "t_end": 1.0, "output_interval": 0.1,
     "gauge_interval": 0.01, "log_every": 1, "precision": "f64", "n_dummy": 2,
-    "max_neighbours": 64, "wall_contact": 0.75, "cg_preconditioner": "jacobi",
+    "max_neighbours": 64, "wall_contact": 0.75, "cg_preconditioner": "multigrid",
     "shifting": 0.0, "checkpoint_wall_s": 300.0, "fixed_dt_check": "cut", "checkpoint_interval": None,
     "pressure_probes": {}, "pressure_colour": "symmetric", "pressure_colour_max": None,
     "perturbation": 0.0, "seed": 0,

@@ -129,7 +129,8 @@ def ppe(ti_debug):
     sc = Hydrostatic()
     s = sc.resolve({"dx": 0.05})
     ps = sc.create_particles(s)
-    sol = ISPHSolver(ps, SolverParams(h_over_dx=s["h_over_dx"]))
+    # Jacobi: the CG bound below is Jacobi's (the multigrid has tests/test_multigrid.py)
+    sol = ISPHSolver(ps, SolverParams(h_over_dx=s["h_over_dx"], cg_preconditioner="jacobi"))
     step_to_ppe(sol, DT)          # raises SolverError on a PPE row overflow
     A, unknown = dense_matrix(sol)
     idx = np.flatnonzero(unknown)
