@@ -92,7 +92,8 @@ def cmd_scenes(a):
 def cmd_bench(a):
     from app.bench import run_bench
     return run_bench(steps=a.steps, arch=a.arch, threads=a.threads, sizes=a.dx,
-                     cg_tol=a.cg_tol, preconditioners=a.preconditioner, scene=a.scene)
+                     cg_tol=a.cg_tol, preconditioners=a.preconditioner, scene=a.scene,
+                     operators=a.operator)
 
 
 def cmd_report(a):
@@ -144,6 +145,8 @@ def build_parser():
     b.add_argument("--preconditioner", action="append", choices=["jacobi", "multigrid", "none"],
                    help="CG preconditioners to compare, side by side in one process "
                    "(default: jacobi and multigrid)")
+    b.add_argument("--operator", action="append", choices=["stored", "matrix_free"],
+                   help="PPE products to compare (default: stored)")
     b.add_argument("--scene", default=None,
                    help="bench this scene at its own settings (default: a dam break of the "
                    "paper's shape, 4.65 m x 0.25 m)")

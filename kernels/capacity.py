@@ -18,6 +18,7 @@ def neighbour_capacity(r_list_over_dx: float, setting: int) -> int:
 DEFAULT_MAX_NEIGHBOURS = 64   # SolverParams.max_neighbours
 DEFAULT_SKIN_OVER_DX = 0.6    # SolverParams.skin_over_dx: the Verlet skin, in l0
 PPE_ROW_EXTRA = 48     # a wall row gains its dummies' edges: room beyond the neighbour count
+WALL_DUMMY_CAPACITY = 8   # dummies of one wall particle (n_dummy <= 4 rows; corners have more)
 
 
 def field_bytes_per_particle(h_over_dx: float, skin_over_dx: float, max_neighbours: int,

@@ -20,7 +20,7 @@ that is not a compression of the fluid.
 
 import taichi as ti
 
-from .capacity import PPE_ROW_EXTRA
+from .capacity import PPE_ROW_EXTRA, WALL_DUMMY_CAPACITY
 from .neighbours import NeighbourGrid
 from .particles import DUMMY, FLUID, WALL
 from .sph_kernel import make_taichi_kernel_funcs
@@ -64,12 +64,42 @@ class PressurePoisson:
         self.rhs = ti.field(fp, shape=n)
         self.dummy_compression = ti.field(fp, shape=n)   # on walls: their dummies' rho* - rho_t
         self.overflow = ti.field(ti.i32, shape=())
+        # the operator: "stored" rows (the coefficients above) or "matrix_free", recomputed
+        # from the positions in every product (the rows are still stored where the
+        # multigrid preconditioner needs them for its coarse operators)
+        self.matrix_free = prm.ppe_operator == "matrix_free"
+        self.store_rows = 1 if (not self.matrix_free or prm.cg_preconditioner == "multigrid") else 0
+        self.neighbour_pairs = grid.nbr_count, grid.nbr
+        # each wall particle's dummies (the inverse of wall_of; fixed, built at load)
+        self.wall_dummy_count = ti.field(ti.i32, shape=n)
+        self.wall_dummies = ti.field(ti.i32, shape=(n, WALL_DUMMY_CAPACITY))
+
+    @ti.kernel
+    def index_dummies(self) -> ti.i32:
+        """wall_dummies[w, :] = the dummies d with wall_of[d] = w; returns 1 on overflow."""
+        over = 0
+        for i in range(self.N):
+            self.wall_dummy_count[i] = 0
+        for d in range(self.N):
+            if self.kind[d] == DUMMY:
+                w = self.wall_of[d]
+                s = ti.atomic_add(self.wall_dummy_count[w], 1)
+                if s < WALL_DUMMY_CAPACITY:
+                    self.wall_dummies[w, s] = d
+                else:
+                    over = 1
+        return over
+
+    def load_walls(self):
+        """After the particle set is loaded: index each wall particle's dummies."""
+        if self.index_dummies():
+            raise SolverError(f"a wall particle has more than {WALL_DUMMY_CAPACITY} dummies")
 
     def assemble(self, dt: float):
         """The rows for this step (needs rho, rho*, the classification, the list at r*)."""
         self.compress_dummies()
-        self.assemble_rows(dt, self.divergence_source, self.nonzero_dirichlet)
-        self.contract_dummies(self.nonzero_dirichlet)
+        self.assemble_rows(dt, self.divergence_source, self.nonzero_dirichlet, self.store_rows)
+        self.contract_dummies(self.nonzero_dirichlet, self.store_rows)
         if self.overflow[None]:
             self.overflow[None] = 0
             raise SolverError(f"PPE row overflow (more than {self.max_row} entries)")
@@ -119,7 +149,7 @@ class PressurePoisson:
         return d
 
     @ti.kernel
-    def assemble_rows(self, dt: ti.f64, divergence: ti.i32, dirichlet: ti.i32):
+    def assemble_rows(self, dt: ti.f64, divergence: ti.i32, dirichlet: ti.i32, store: ti.i32):
         """PPE rows: diag_i p_i - sum_col coef p_col = rhs_i.  A neighbour without an
         unknown moves to the right-hand side with its Dirichlet value (with `dirichlet`)."""
         h, rho0 = self.h[None], self.rho0[None]
@@ -155,7 +185,7 @@ class PressurePoisson:
                                 col = j
                             elif dirichlet == 1:
                                 rhs += a * self.p_known[j]
-                        if col >= 0:
+                        if col >= 0 and store == 1:
                             if cnt < self.max_row:
                                 self.row_col[i, cnt] = col
                                 self.row_coef[i, cnt] = a
@@ -190,7 +220,7 @@ class PressurePoisson:
                 self.rhs[i] = rhs + vol * src
 
     @ti.kernel
-    def contract_dummies(self, dirichlet: ti.i32):
+    def contract_dummies(self, dirichlet: ti.i32, store: ti.i32):
         """Rows of wall particles gain the edges of their dummies (Galerkin elimination of
         p_d = p_w(d) + c_d from the quadratic form 1/2 sum_edges A_e (P_a - P_b)^2).
         For an edge (i, d), row w = w(d) gets A (p_w + c_d - P_i), where P_i is p_i for an
@@ -219,7 +249,7 @@ class PressurePoisson:
                             a = self.ppe_coef(i, j, r)
                             self.diag[w] += a
                             self.rhs[w] += a * (ci - self.c_dummy[j])
-                            if u >= 0:
+                            if u >= 0 and store == 1:
                                 s = ti.atomic_add(self.row_count[w], 1)
                                 if s < self.max_row:
                                     self.row_col[w, s] = u
@@ -231,10 +261,60 @@ class PressurePoisson:
 
     @ti.func
     def row_apply(self, i, v: ti.template()):
-        """(A v)_i = diag_i v_i - sum_k coef_ik v_col(i,k): one row of the PPE matrix."""
+        """(A v)_i: one row of the PPE matrix, stored or matrix-free (the ppe_operator setting)."""
+        s = 0.0
+        if ti.static(self.matrix_free):
+            s = self.row_apply_free(i, v)
+        else:
+            s = self.row_apply_stored(i, v)
+        return s
+
+    @ti.func
+    def row_apply_stored(self, i, v: ti.template()):
+        """(A v)_i = diag_i v_i - sum_k coef_ik v_col(i,k) from the stored row."""
         s = self.diag[i] * v[i]
         for k in range(self.row_count[i]):
             s -= self.row_coef[i, k] * v[self.row_col[i, k]]
+        return s
+
+    @ti.func
+    def row_apply_free(self, i, v: ti.template()):
+        """(A v)_i with the coefficients recomputed from r* (the same terms, in the same
+        order, as assemble_rows and contract_dummies store): the neighbours within 2h, a
+        dummy standing for its wall particle; on a wall row also the edges its dummies
+        gained by the elimination.  diag_i is the stored one (the preconditioners use it)."""
+        h = self.h[None]
+        nbr_count, nbr = ti.static(self.neighbour_pairs)
+        s = self.diag[i] * v[i]
+        for k in range(nbr_count[i]):
+            j = nbr[i, k]
+            r = (self.xs[i] - self.xs[j]).norm()
+            if r < 2.0 * h and self.alive[j] == 1:
+                col = -1
+                if self.kind[j] == DUMMY:
+                    w = self.wall_of[j]
+                    if w != i and self.unknown[w] == 1:
+                        col = w
+                elif self.unknown[j] == 1:
+                    col = j
+                if col >= 0:
+                    s -= self.ppe_coef(i, j, r) * v[col]
+        if self.kind[i] == WALL:
+            for q in range(self.wall_dummy_count[i]):
+                d = self.wall_dummies[i, q]
+                for k in range(nbr_count[d]):
+                    m = nbr[d, k]
+                    r = (self.xs[m] - self.xs[d]).norm()
+                    if self.alive[m] == 1 and r < 2.0 * h and m != i:
+                        u = -1
+                        if self.kind[m] == DUMMY:
+                            if self.unknown[self.wall_of[m]] == 1:
+                                u = self.wall_of[m]
+                        elif self.unknown[m] == 1:
+                            u = m
+                        if u >= 0 and u != i and \
+                                not (self.kind[m] == DUMMY and self.wall_of[m] == i):
+                            s -= self.ppe_coef(m, d, r) * v[u]
         return s
 
     @ti.kernel

@@ -77,6 +77,7 @@ class SolverParams:
     shifting: float = 0.0           # A of particle shifting D = A h |u| dt (0: off; Lind: 2)
     wall_contact: float = 0.75    # in l0: closing speed removed within this of a wall (0: off)
     cg_preconditioner: str = "multigrid"  # "multigrid" (kernels/multigrid.py), "jacobi" or "none"
+    ppe_operator: str = "stored"    # the PPE product: "stored" rows or "matrix_free" (recomputed)
     max_neighbours: int = DEFAULT_MAX_NEIGHBOURS  # capacity of a particle's neighbour list
     skin_over_dx: float = DEFAULT_SKIN_OVER_DX    # Verlet skin of the neighbour list, in l0
     negative_pressure: str = "keep"   # "keep" or "clip" (set p < 0 to 0 after the solve)
@@ -143,6 +144,7 @@ class ISPHSolver:
     def load(self, ps: ParticleSet):
         """Copy a particle set into the fields (also used to restart)."""
         self.particle_state.load(ps)
+        self.ppe.load_walls()
 
     def state(self) -> dict:
         """Numpy copies of the fields a writer or a test needs."""

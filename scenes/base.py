@@ -184,6 +184,9 @@ ENGINE_SETTINGS = {
     "cg_preconditioner": Spec("str", "CG preconditioner: jacobi (1/diagonal), multigrid "
                               "(aggregation V-cycle on the background cells) or none",
                               choices=["jacobi", "multigrid", "none"]),
+    "ppe_operator": Spec("str", "the PPE's matrix-vector product in CG: stored (each row's "
+                         "coefficients kept from the assembly) or matrix_free (recomputed from "
+                         "the positions in every product)", choices=["stored", "matrix_free"]),
     "shifting": Spec("float", "particle shifting coefficient A (D = A h |u| dt); 0 disables",
                      min=0.0, max=10.0),
     "max_neighbours": Spec("int", "neighbour list capacity per particle", min=16, max=512),
@@ -219,7 +222,7 @@ ENGINE_DEFAULTS = {
     "position_update": "trapezoid", "nu": 1.0e-6,
     "turbulence": "none", "smagorinsky_cs": 0.12, "wall_shear": "no_slip", "wall_roughness": 0.0, "t_end": 1.0, "output_interval": 0.1,
     "gauge_interval": 0.01, "log_every": 1, "precision": "f64", "n_dummy": 2,
-    "max_neighbours": 64, "wall_contact": 0.75, "cg_preconditioner": "multigrid",
+    "max_neighbours": 64, "wall_contact": 0.75, "cg_preconditioner": "multigrid", "ppe_operator": "stored",
     "shifting": 0.0, "checkpoint_wall_s": 300.0, "fixed_dt_check": "cut", "checkpoint_interval": None,
     "pressure_probes": {}, "pressure_colour": "symmetric", "pressure_colour_max": None,
     "perturbation": 0.0, "seed": 0,
@@ -230,7 +233,7 @@ SOLVER_KEYS = ["h_over_dx", "dt", "courant", "viscous_coef", "dt_max", "surface_
                "beta", "fs_position_divergence", "density_relaxation", "ppe_source",
                "free_surface_pressure", "negative_pressure", "pressure_gradient",
                "position_update", "nu", "turbulence", "smagorinsky_cs", "wall_shear", "wall_roughness", "precision", "max_neighbours", "wall_contact",
-               "cg_preconditioner", "shifting", "fixed_dt_check"]
+               "cg_preconditioner", "ppe_operator", "shifting", "fixed_dt_check"]
 
 
 class Scene:

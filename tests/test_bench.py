@@ -18,3 +18,14 @@ def test_bench_case_reports_counts(ti_debug):
     assert r["cg_iterations"] > 0 and r["particle_steps_per_s"] > 0
     assert set(r["phase_ms"]) == set(PHASES)
     assert sum(r["phase_ms"].values()) <= r["ms_per_step"] * 1.01
+
+
+def test_variant_table_ratios_against_the_first_variant():
+    from app.bench import variant_table
+    rows = [dict(dx=0.01, n_fluid=1000, variant="jacobi/stored", ms_per_step=20.0,
+                 cg_iterations=60.0, phase_ms={"cg": 12.0}),
+            dict(dx=0.01, n_fluid=1000, variant="multigrid/stored", ms_per_step=14.0,
+                 cg_iterations=6.0, phase_ms={"cg": 6.0})]
+    last = variant_table(rows, ["jacobi/stored", "multigrid/stored"]).splitlines()[-1].split()
+    # iterations 6 / 60 = 0.1, CG time 6 / 12 = 0.5
+    assert last[1] == "multigrid/stored" and [float(v) for v in last[-2:]] == [0.1, 0.5]
