@@ -123,10 +123,11 @@ class ConjugateGradient:
             self.cg_alpha[None] = self.cg_rr[None] / self.cg_dq[None]
 
     @ti.kernel
-    def _cg_begin(self, tol2: ti.f64, cap: ti.i32):
-        """The start of PCG in one launch: r = b - A p, u = M^-1 r (Jacobi or none), w = A u,
-        gamma, delta, the target and alpha."""
+    def _cg_begin(self, tol2: ti.f64, cap: ti.i32, multigrid: ti.template()) -> ti.i32:
+        """The start of PCG in one launch: r = b - A p, u = M^-1 r (Jacobi, none, or the
+        multigrid's V-cycle), w = A u, gamma, delta, the target and alpha.  Returns cg_done."""
         self._prologue()
+        self.cg_done[None] = 0
         for i in range(self.N):
             ri = 0.0
             mi = 1.0
@@ -136,28 +137,17 @@ class ConjugateGradient:
                     mi = 1.0 / self.diag[i]
             self.minv[i] = mi
             self.cg_r[i] = ri
-            self.cg_u[i] = mi * ri
             self.cg_d[i] = 0.0
             self.cg_s[i] = 0.0
+            if ti.static(multigrid):
+                self.multigrid.presmooth(i, ri)
+            else:
+                self.cg_u[i] = mi * ri
+        if ti.static(multigrid):
+            self.multigrid.vcycle(self.cg_r, self.cg_u, self.cg_done)
         self._first_product()
         self._epilogue(tol2, cap)
-
-    @ti.kernel
-    def _cg_begin_mg(self, tol2: ti.f64, cap: ti.i32):
-        """As _cg_begin with u = M r by the multigrid V-cycle."""
-        self._prologue()
-        self.cg_done[None] = 0
-        for i in range(self.N):
-            ri = 0.0
-            if self.unknown[i] == 1:
-                ri = self.rhs[i] - self.cg_q[i]
-            self.cg_r[i] = ri
-            self.cg_d[i] = 0.0
-            self.cg_s[i] = 0.0
-            self.multigrid.presmooth(i, ri)
-        self.multigrid.vcycle(self.cg_r, self.cg_u, self.cg_done)
-        self._first_product()
-        self._epilogue(tol2, cap)
+        return self.cg_done[None]
 
     @ti.kernel
     def _cg_result(self) -> ti.types.vector(4, ti.f64):
@@ -166,15 +156,15 @@ class ConjugateGradient:
                           self.cg_r2[None], self.cg_bb[None]])
 
     @ti.kernel
-    def _cg_iterations(self, n_iter: ti.template()) -> ti.i32:
-        """n_iter iterations of CG in the single-reduction form of Chronopoulos & Gear (1989):
-        one matrix-vector product and both dot products in one loop, so an iteration is two
-        parallel loops.  They all run in one launch (a launch costs ~10 us); top-level loops
-        run one after the other, the scalar statements between them once.  After
-        convergence the remaining iterations of the launch do nothing.
+    def _cg_iterations(self, n_iter: ti.template(), multigrid: ti.template()) -> ti.i32:
+        """n_iter iterations of PCG in the single-reduction form of Chronopoulos & Gear (1989):
+        one matrix-vector product and both dot products in one loop, so a Jacobi iteration is
+        two parallel loops (the multigrid's V-cycle runs between them).  They all run in one
+        launch; top-level loops run one after the other, the scalar statements between them
+        once.  After convergence the remaining iterations of the launch do nothing.
         State: r (cg_r), u = M^-1 r (cg_u), w = A u (cg_q), p (cg_d), s = A p (cg_s),
         gamma = r.u (cg_rr), delta = w.u (cg_dq), |r|^2 (cg_r2, the stopping test), alpha,
-        beta."""
+        beta.  Returns cg_done."""
         for _ in ti.static(range(n_iter)):
             for i in range(self.N):
                 if self.cg_done[None] == 0 and self.unknown[i] == 1:
@@ -185,50 +175,12 @@ class ConjugateGradient:
                     self.p[i] += self.cg_alpha[None] * pi
                     ri = self.cg_r[i] - self.cg_alpha[None] * si
                     self.cg_r[i] = ri
-                    self.cg_u[i] = self.minv[i] * ri
-            gamma_old = self.cg_rr[None]
-            if self.cg_done[None] == 0:
-                self.cg_rr[None] = 0.0
-                self.cg_dq[None] = 0.0
-                self.cg_r2[None] = 0.0
-            for i in range(self.N):
-                if self.cg_done[None] == 0 and self.unknown[i] == 1:
-                    w = self.row_apply(i, self.cg_u)
-                    self.cg_q[i] = w
-                    self.cg_rr[None] += ti.cast(self.cg_r[i] * self.cg_u[i], ti.f64)
-                    self.cg_dq[None] += ti.cast(w * self.cg_u[i], ti.f64)
-                    self.cg_r2[None] += ti.cast(self.cg_r[i] * self.cg_r[i], ti.f64)
-            if self.cg_done[None] == 0:
-                self.cg_iters[None] += 1
-                gamma = self.cg_rr[None]
-                if self.cg_r2[None] <= self.cg_target2[None] or self.cg_iters[None] >= self.cg_cap[None]:
-                    self.cg_done[None] = 1
-                else:
-                    beta = gamma / gamma_old
-                    den = self.cg_dq[None] - beta * gamma / self.cg_alpha[None]
-                    if den > 0.0:
-                        self.cg_beta[None] = beta
-                        self.cg_alpha[None] = gamma / den
+                    if ti.static(multigrid):
+                        self.multigrid.presmooth(i, ri)
                     else:
-                        self.cg_done[None] = 2      # breakdown: not SPD here
-        return self.cg_done[None]
-
-    @ti.kernel
-    def _cg_iterations_mg(self, n_iter: ti.template()) -> ti.i32:
-        """As _cg_iterations with u = M r by the multigrid V-cycle between the update of r
-        and the product w = A u."""
-        for _ in ti.static(range(n_iter)):
-            for i in range(self.N):
-                if self.cg_done[None] == 0 and self.unknown[i] == 1:
-                    pi = self.cg_u[i] + self.cg_beta[None] * self.cg_d[i]
-                    si = self.cg_q[i] + self.cg_beta[None] * self.cg_s[i]
-                    self.cg_d[i] = pi
-                    self.cg_s[i] = si
-                    self.p[i] += self.cg_alpha[None] * pi
-                    ri = self.cg_r[i] - self.cg_alpha[None] * si
-                    self.cg_r[i] = ri
-                    self.multigrid.presmooth(i, ri)
-            self.multigrid.vcycle(self.cg_r, self.cg_u, self.cg_done)
+                        self.cg_u[i] = self.minv[i] * ri
+            if ti.static(multigrid):
+                self.multigrid.vcycle(self.cg_r, self.cg_u, self.cg_done)
             gamma_old = self.cg_rr[None]
             if self.cg_done[None] == 0:
                 self.cg_rr[None] = 0.0
@@ -261,18 +213,12 @@ class ConjugateGradient:
         Returns (iterations, relative residual |r|/|b|, converged).  A launch and a read of
         a field each cost tens of microseconds here: the start is one kernel, each batch of
         iterations one kernel that returns the done flag, the result one read."""
-        mg = self.multigrid
-        if mg is not None:
-            mg.build()
-            self._cg_begin_mg(tol * tol, max_iter)
-        else:
-            self._cg_begin(tol * tol, max_iter)
-        done = self.cg_done[None]
+        mg = self.multigrid is not None
+        if mg:
+            self.multigrid.build()
+        done = self._cg_begin(tol * tol, max_iter, mg)
         while done == 0:
-            if mg is not None:
-                done = self._cg_iterations_mg(self.cg_batch)
-            else:
-                done = self._cg_iterations(self.cg_batch)
+            done = self._cg_iterations(self.cg_batch, mg)
         if done == 3:
             self._zero_unknowns()
             return 0, 0.0, True

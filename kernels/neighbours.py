@@ -11,7 +11,8 @@ import math
 import taichi as ti
 
 from .capacity import neighbour_capacity
-from .state import ParticleState, SolverError, scalar_field
+from .state import (ParticleState, SolverError, scalar_field, set_when_placed,
+                    write_pending_values)
 
 
 @ti.data_oriented
@@ -31,7 +32,7 @@ class NeighbourGrid:
         self.ncell = self.gnx * self.gny
         self.rlist2 = scalar_field(fp, self.r_list ** 2)
         self.grid_origin = ti.Vector.field(2, fp, shape=())
-        self.grid_origin[None] = [xmin, ymin]
+        set_when_placed(self.grid_origin, [xmin, ymin])
         self.cell_size = scalar_field(fp, cs)
 
         self.cell_count = ti.field(ti.i32, shape=self.ncell)
@@ -104,6 +105,7 @@ class NeighbourGrid:
     def build(self, pos):
         """The lists at positions `pos` (the state's x or xs); SolverError on overflow or
         an escaped particle."""
+        write_pending_values()
         self.cell_start[0] = 0
         self._bin_particles(pos)
         self._prefix_sum()

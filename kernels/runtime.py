@@ -14,6 +14,8 @@ def init_taichi(arch: str = "cpu", precision: str = "f64", debug: bool = False,
         return _current[0]
     if _current is not None:
         ti.reset()
+        from .state import forget_pending_values
+        forget_pending_values()
     archs = {"cpu": ti.cpu, "cuda": ti.cuda, "gpu": ti.gpu, "vulkan": ti.vulkan}
     if arch not in archs:
         raise ValueError(f"arch must be one of {sorted(archs)}, got {arch!r}")

@@ -32,7 +32,7 @@ from .outlet import OpenEnd
 from .particles import FLUID, ParticleSet
 from .ppe import PressurePoisson
 from .shifting import ParticleShifting
-from .state import ParticleState, SolverError  # noqa: F401  (SolverError: the step's error type)
+from .state import ParticleState, SolverError, write_pending_values  # noqa: F401  (SolverError: the step's error type)
 from .viscosity import ViscousPredictor
 
 
@@ -138,6 +138,7 @@ class ISPHSolver:
         self.last_accel = prm.g
         self.last_vmax = None        # largest fluid speed, from the last corrector
         self.removed_total = 0
+        write_pending_values()     # every component's constants, after all fields are made
         self.load(ps)
 
     # ------------------------------------------------------------------ state I/O

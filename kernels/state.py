@@ -18,11 +18,35 @@ class SolverError(RuntimeError):
     """The step cannot go on (capacity overflow, NaN, escaped particles)."""
 
 
+_PENDING_VALUES = []   # (field, value) made by scalar_field / set_when_placed, not yet written
+
+
 def scalar_field(dtype, value):
-    """A 0-D field holding `value`: a constant a kernel reads at run time."""
+    """A 0-D field that will hold `value`: a constant a kernel reads at run time.  The value
+    is written by write_pending_values() (the solver calls it before its first launch; so do
+    ParticleState.load and NeighbourGrid.build): writing a field places every field made so
+    far in one SNode tree and starts another, Taichi allows 512 trees a runtime, and writing
+    each constant at once made ~26 trees a solver (the 22nd solver of a process crashed)."""
     f = ti.field(dtype, shape=())
-    f[None] = value
+    _PENDING_VALUES.append((f, value))
     return f
+
+
+def set_when_placed(field, value):
+    """field[None] = value, deferred like scalar_field's."""
+    _PENDING_VALUES.append((field, value))
+
+
+def write_pending_values():
+    """Write the values of the fields made since the last call (see scalar_field)."""
+    while _PENDING_VALUES:
+        f, v = _PENDING_VALUES.pop(0)
+        f[None] = v
+
+
+def forget_pending_values():
+    """After ti.reset(): the fields of the old runtime are gone."""
+    _PENDING_VALUES.clear()
 
 
 def lattice_density(rho0, dx, h):
@@ -70,6 +94,7 @@ class ParticleState:
 
     def load(self, ps: ParticleSet):
         """Copy a particle set into the fields (also used to restart)."""
+        write_pending_values()
         self.x.from_numpy(ps.x.astype(self.np_fp))
         self.xs.from_numpy(ps.x.astype(self.np_fp))
         self.v.from_numpy(ps.v.astype(self.np_fp))

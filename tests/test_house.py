@@ -162,3 +162,23 @@ def test_components_on_their_own(ti_debug):
     d2 = ((x[mid, None, :] - x[None, :, :]) ** 2).sum(-1)
     want = (d2 < grid.r_list ** 2).sum(1) - 1
     assert np.array_equal(grid.nbr_count.to_numpy()[mid], want)
+
+
+def test_a_solver_takes_one_snode_tree(ti_debug):
+    # Taichi allows 512 SNode trees a runtime, and writing a field closes the tree being
+    # filled: written one by one at construction, a solver's constants took ~26 trees and the
+    # 22nd solver of a process crashed (segmentation fault).  The constants are written after
+    # every field is made, so a solver, built and stepped, adds one tree.
+    from taichi.lang import impl
+
+    from kernels.solver import ISPHSolver, SolverParams
+    from scenes import get_scene
+    sc = get_scene("ozmen2014")
+    s = sc.resolve({"dx": 0.05})
+    trees = impl.get_runtime().prog.get_snode_tree_size
+    before = trees()
+    sol = ISPHSolver(sc.create_particles(s), SolverParams(h_over_dx=s["h_over_dx"]))
+    sol.step(1e-3)
+    assert trees() - before == 1
+    assert sol.linear_solver.multigrid.omega[None] == 0.9       # the deferred values arrived
+    assert sol.grid.cell_size[None] == sol.grid.r_list

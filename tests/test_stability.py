@@ -144,7 +144,7 @@ def test_hydrostatic_long_hold(tmp_path):
     preconditioner is pinned to Jacobi, the run this bound was set on: another preconditioner
     solves to the same tolerance but is another draw.  Measured 2026-12-17 (the largest level
     error at the three x after 10 s, in dx; the unperturbed run, then perturbation 1e-6 dx
-    with seeds 1-3): Jacobi at cg_tol 1e-4: 0.06 (this test's run), 0.10, 0.30, 0.12;
+    with seeds 1-3): Jacobi at cg_tol 1e-4: 0.11 (this test's run), 0.10, 0.30, 0.12;
     multigrid at 1e-4: 0.32, 0.14, 0.19, 0.08; multigrid at 1e-5: 0.07, 0.22, 0.08, 0.06.
     One draw in four leaves the bound with either preconditioner at 1e-4: the defect is
     the scheme's (the free surface, issue 11), not the solver's."""
