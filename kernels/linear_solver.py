@@ -1,11 +1,12 @@
-"""Step 5 (method.md): the PPE solved by preconditioned conjugate gradients, matrix-free
-in the sense that the matrix is never formed globally: the operator is the PPE's row_apply.
+"""Step 5 (method.md): the PPE solved by preconditioned conjugate gradients on the PPE's
+row_apply (stored rows, or recomputed matrix-free: the ppe_operator setting); the matrix is
+never formed globally.
 
 Own implementation (ti.linalg.MatrixFreeCG rebuilds its kernels every call): persistent
 work vectors, a warm start from the last pressure, the single-reduction form of Chronopoulos
-& Gear (1989), several iterations per kernel launch.  Preconditioners: Jacobi (1/diag) or
-none, or the background-cell multigrid V-cycle of kernels/multigrid.py (the
-cg_preconditioner setting).
+& Gear (1989), the start in one launch and several iterations per launch.  Preconditioners
+(the cg_preconditioner setting): the background-cell multigrid V-cycle of
+kernels/multigrid.py (default), Jacobi (1/diag) or none.
 """
 
 import math

@@ -29,3 +29,14 @@ def test_variant_table_ratios_against_the_first_variant():
     last = variant_table(rows, ["jacobi/stored", "multigrid/stored"]).splitlines()[-1].split()
     # iterations 6 / 60 = 0.1, CG time 6 / 12 = 0.5
     assert last[1] == "multigrid/stored" and [float(v) for v in last[-2:]] == [0.1, 0.5]
+
+
+def test_bench_case_on_a_scene_with_the_multigrid(ti_debug):
+    # --scene: the scene at its own settings but dx; the variant is recorded with the row
+    from app.bench import bench_case
+    from scenes import get_scene
+    sc = get_scene("hydrostatic")
+    n_fluid = sc.create_particles(sc.resolve({"dx": 0.05})).count(0)
+    r = bench_case(0.05, steps=2, warmup=1, scene="hydrostatic", preconditioner="multigrid")
+    assert r["n_fluid"] == n_fluid and r["variant"] == "multigrid/stored"
+    assert 0 < r["cg_iterations"] <= 30
