@@ -70,9 +70,11 @@ class PressurePoisson:
         self.matrix_free = prm.ppe_operator == "matrix_free"
         self.store_rows = 1 if (not self.matrix_free or prm.cg_preconditioner == "multigrid") else 0
         self.neighbour_pairs = grid.nbr_count, grid.nbr
-        # each wall particle's dummies (the inverse of wall_of; fixed, built at load)
-        self.wall_dummy_count = ti.field(ti.i32, shape=n)
-        self.wall_dummies = ti.field(ti.i32, shape=(n, WALL_DUMMY_CAPACITY))
+        # each wall particle's dummies (the inverse of wall_of; fixed, built at load): only
+        # the matrix-free product reads them
+        if self.matrix_free:
+            self.wall_dummy_count = ti.field(ti.i32, shape=n)
+            self.wall_dummies = ti.field(ti.i32, shape=(n, WALL_DUMMY_CAPACITY))
 
     @ti.kernel
     def index_dummies(self) -> ti.i32:
@@ -91,8 +93,9 @@ class PressurePoisson:
         return over
 
     def load_walls(self):
-        """After the particle set is loaded: index each wall particle's dummies."""
-        if self.index_dummies():
+        """After the particle set is loaded: index each wall particle's dummies (for the
+        matrix-free product)."""
+        if self.matrix_free and self.index_dummies():
             raise SolverError(f"a wall particle has more than {WALL_DUMMY_CAPACITY} dummies")
 
     def assemble(self, dt: float):
