@@ -50,6 +50,8 @@ class PressurePoisson:
         self.alpha = scalar_field(fp, prm.density_relaxation)
 
         # "density": eq. 17's rho* - rho_t; "divergence": -rho0 dt div u* (see assemble_rows)
+        # near the free surface the carried error: "compression" only, or "full" (as in the bulk)
+        self.near_surface_full = 1 if prm.near_surface_error == "full" else 0
         self.divergence_source = 1 if prm.ppe_source == "divergence" else 0
         # Dirichlet values other than 0 (an extrapolated free surface) enter the rows
         self.nonzero_dirichlet = 1 if prm.free_surface_pressure == "extrapolated" else 0
@@ -101,7 +103,8 @@ class PressurePoisson:
     def assemble(self, dt: float):
         """The rows for this step (needs rho, rho*, the classification, the list at r*)."""
         self.compress_dummies()
-        self.assemble_rows(dt, self.divergence_source, self.nonzero_dirichlet, self.store_rows)
+        self.assemble_rows(dt, self.divergence_source, self.nonzero_dirichlet, self.store_rows,
+                           self.near_surface_full)
         self.contract_dummies(self.nonzero_dirichlet, self.store_rows)
         if self.overflow[None]:
             self.overflow[None] = 0
@@ -152,9 +155,12 @@ class PressurePoisson:
         return d
 
     @ti.kernel
-    def assemble_rows(self, dt: ti.f64, divergence: ti.i32, dirichlet: ti.i32, store: ti.i32):
+    def assemble_rows(self, dt: ti.f64, divergence: ti.i32, dirichlet: ti.i32, store: ti.i32,
+                      near_surface_full: ti.i32):
         """PPE rows: diag_i p_i - sum_col coef p_col = rhs_i.  A neighbour without an
-        unknown moves to the right-hand side with its Dirichlet value (with `dirichlet`)."""
+        unknown moves to the right-hand side with its Dirichlet value (with `dirichlet`).
+        `near_surface_full` 0: within 2h of the free surface only a compression is carried
+        into the source (near_surface_error "compression"); 1: expansion too ("full")."""
         h, rho0 = self.h[None], self.rho0[None]
         vol = self.mass[None] / rho0
         for i in range(self.N):
@@ -200,11 +206,15 @@ class PressurePoisson:
                 # alpha = 1 is the paper's density-invariant source exactly
                 # (the carried error is measured from the lattice density, so that water at
                 # rest on a lattice has no source)
-                # Near the free surface (a free-surface particle within 2h) the density deficit
-                # is the cut kernel support, not an expansion: correcting it would pull the
-                # surface down as a spurious tension, so only compression is corrected there.
+                # Near the free surface (a free-surface particle within 2h) part of the density
+                # deficit is the cut kernel support, not an expansion.  near_surface_error
+                # "compression" corrects only a compression there (the deficit left alone);
+                # but that one-sided correction is a kink at the rest state, and with it a
+                # tank at rest has a growing mode (docs/pressure_field.md: with the surface
+                # frozen it blows up at dt 0.002 s; with "full" it stays at rest).  "full"
+                # corrects both ways, as in the bulk: the top row settles 1-2 % of dx closer.
                 err = self.rho[i] - self.rho_lattice[None]
-                if near_fs == 1 or self.kind[i] == WALL:
+                if (near_fs == 1 and near_surface_full == 0) or self.kind[i] == WALL:
                     err = ti.max(err, 0.0)
                 # this step's compression: rho* - rho_t by summation (eq. 17), or from the
                 # velocity divergence, -rho0 dt div u* (a divergence-free projection with a

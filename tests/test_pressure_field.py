@@ -190,6 +190,45 @@ def test_density_source_is_the_default_and_unchanged(ti_debug):
     assert checked > 20
 
 
+
+def test_near_surface_error_full_corrects_expansion_too(ti_debug):
+    # Law: on a fluid row with a free-surface neighbour the carried error is
+    # max(rho_t - rho_lat, 0) with near_surface_error "compression" (the default) and
+    # rho_t - rho_lat with "full"; rows away from the surface are the same in both
+    dt = 0.002
+    rows = {}
+    for mode in ("compression", "full"):
+        sol, s, ps = tank_solver(near_surface_error=mode)
+        step_to_ppe(sol, dt)
+        rows[mode] = sol
+    sol = rows["full"]
+    rho, rs = sol.rho.to_numpy(), sol.rho_star.to_numpy()
+    kind, unknown = sol.kind.to_numpy(), sol.unknown.to_numpy() == 1
+    cnt, nbr = sol.grid.nbr_count.to_numpy(), sol.grid.nbr.to_numpy()
+    fs = sol.free_surface.to_numpy() == 1
+    xs = sol.xs.to_numpy()
+    rhs_c, rhs_f = rows["compression"].ppe.rhs.to_numpy(), sol.ppe.rhs.to_numpy()
+    scale = (sol.mass_val / RHO0) / (RHO0 * dt * dt)
+    rho_lat = sol.ppe.rho_lattice_val
+    near_checked = expanded = far_checked = 0
+    for i in np.flatnonzero(unknown & (kind == FLUID)):
+        js = nbr[i, :cnt[i]]
+        r = np.linalg.norm(xs[i] - xs[js], axis=1)
+        js = js[r < 2 * sol.h_val]
+        if np.any(kind[js] == DUMMY):
+            continue
+        comp, err = rs[i] - rho[i], rho[i] - rho_lat
+        if np.any(fs[js] & (kind[js] == FLUID)):
+            assert rhs_f[i] == pytest.approx(scale * (comp + err), rel=1e-9, abs=1e-6)
+            assert rhs_c[i] == pytest.approx(scale * (comp + max(err, 0.0)), rel=1e-9, abs=1e-6)
+            near_checked += 1
+            expanded += err < -1e-6 * RHO0
+        else:
+            assert rhs_f[i] == rhs_c[i]
+            far_checked += 1
+    # the row below the surface misses the kernel's outer ring: its error is an expansion
+    assert near_checked >= 5 and expanded >= 5 and far_checked > 5
+
 def test_run_writes_pressure_probes_and_field_quality(tmp_path):
     # a short tank at rest: pressures.csv has the probe, near rho0 g (H - y) at the bed;
     # summary.json has the field's measures; the colours are symmetric by default
