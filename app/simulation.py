@@ -58,8 +58,15 @@ class Simulation:
     callbacks: {name: (callable(sim), schedule)}; `finalizers` run once at the end (also
     after a blow-up, so the last good state is kept)."""
 
+    # a speed this many times the free fall over the domain's height is a blow-up: gravity
+    # alone gives no particle more than sqrt(2 g L_y) in the domain (measured: the open-end hump
+    # at Courant 0.1 with near_surface_expansion 1 threw one particle after another at
+    # 10-70 m/s and went on at dt 1e-11 s for 2,000 steps, 3e11 m/s, before one left the box)
+    SPEED_LIMIT_OVER_FREE_FALL = 10.0
+
     def __init__(self, solver, stop_time: float, max_cg_failures: int = 10):
         self.solver = solver
+        self.speed_limit = self.free_fall_speed_limit(solver)
         self.stop_time = float(stop_time)
         self.callbacks: dict = {}
         self.finalizers: list = []
@@ -73,6 +80,16 @@ class Simulation:
         self.stop_requested = False
         self.stop_signal = 0
         self.dt_cut_steps = 0
+
+    @classmethod
+    def free_fall_speed_limit(cls, solver) -> float:
+        """SPEED_LIMIT_OVER_FREE_FALL sqrt(2 g L_y), L_y the domain's height; inf where the
+        solver has no gravity or domain (a test double)."""
+        g = getattr(getattr(solver, "params", None), "g", 0.0)
+        dom = getattr(solver, "domain", None)
+        if not g or dom is None:
+            return math.inf
+        return cls.SPEED_LIMIT_OVER_FREE_FALL * math.sqrt(2.0 * g * (dom[3] - dom[2]))
 
     def add_callback(self, name, fn, schedule):
         self.callbacks[name] = (fn, schedule)
@@ -104,6 +121,12 @@ class Simulation:
         if not math.isfinite(info.max_speed) or not math.isfinite(info.cg_residual):
             raise BlowUp(f"NaN at step {info.step}, t = {info.t:.6g} s "
                          f"(max speed {info.max_speed}, CG residual {info.cg_residual})")
+        if info.max_speed > self.speed_limit:
+            raise BlowUp(f"a particle at {info.max_speed:.3g} m/s at step {info.step}, "
+                         f"t = {info.t:.6g} s: more than {self.SPEED_LIMIT_OVER_FREE_FALL:g} "
+                         f"times the free fall over the domain's height "
+                         f"({self.speed_limit:.3g} m/s in all); the step is unstable (try a "
+                         f"smaller 'courant' or 'dt', or the default scheme settings)")
         if not info.cg_converged:
             self.cg_failures_in_row += 1
             self.cg_failures_total += 1

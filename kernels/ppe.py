@@ -50,8 +50,10 @@ class PressurePoisson:
         self.alpha = scalar_field(fp, prm.density_relaxation)
 
         # "density": eq. 17's rho* - rho_t; "divergence": -rho0 dt div u* (see assemble_rows)
-        # near the free surface the carried error: "compression" only, or "full" (as in the bulk)
-        self.near_surface_full = 1 if prm.near_surface_error == "full" else 0
+        # near the free surface: the fraction of an expansion carried into the source
+        self.near_surface_expansion = scalar_field(fp, prm.near_surface_expansion)
+        # ... at most the deficit a particle that carries an unknown can have, (1 - beta) rho0
+        self.expansion_floor = scalar_field(fp, -(1.0 - prm.beta) * prm.rho0)
         self.divergence_source = 1 if prm.ppe_source == "divergence" else 0
         # Dirichlet values other than 0 (an extrapolated free surface) enter the rows
         self.nonzero_dirichlet = 1 if prm.free_surface_pressure == "extrapolated" else 0
@@ -103,8 +105,7 @@ class PressurePoisson:
     def assemble(self, dt: float):
         """The rows for this step (needs rho, rho*, the classification, the list at r*)."""
         self.compress_dummies()
-        self.assemble_rows(dt, self.divergence_source, self.nonzero_dirichlet, self.store_rows,
-                           self.near_surface_full)
+        self.assemble_rows(dt, self.divergence_source, self.nonzero_dirichlet, self.store_rows)
         self.contract_dummies(self.nonzero_dirichlet, self.store_rows)
         if self.overflow[None]:
             self.overflow[None] = 0
@@ -155,12 +156,9 @@ class PressurePoisson:
         return d
 
     @ti.kernel
-    def assemble_rows(self, dt: ti.f64, divergence: ti.i32, dirichlet: ti.i32, store: ti.i32,
-                      near_surface_full: ti.i32):
+    def assemble_rows(self, dt: ti.f64, divergence: ti.i32, dirichlet: ti.i32, store: ti.i32):
         """PPE rows: diag_i p_i - sum_col coef p_col = rhs_i.  A neighbour without an
-        unknown moves to the right-hand side with its Dirichlet value (with `dirichlet`).
-        `near_surface_full` 0: within 2h of the free surface only a compression is carried
-        into the source (near_surface_error "compression"); 1: expansion too ("full")."""
+        unknown moves to the right-hand side with its Dirichlet value (with `dirichlet`)."""
         h, rho0 = self.h[None], self.rho0[None]
         vol = self.mass[None] / rho0
         for i in range(self.N):
@@ -207,15 +205,17 @@ class PressurePoisson:
                 # (the carried error is measured from the lattice density, so that water at
                 # rest on a lattice has no source)
                 # Near the free surface (a free-surface particle within 2h) part of the density
-                # deficit is the cut kernel support, not an expansion.  near_surface_error
-                # "compression" corrects only a compression there (the deficit left alone);
-                # but that one-sided correction is a kink at the rest state, and with it a
-                # tank at rest has a growing mode (docs/pressure_field.md: with the surface
-                # frozen it blows up at dt 0.002 s; with "full" it stays at rest).  "full"
-                # corrects both ways, as in the bulk: the top row settles 1-2 % of dx closer.
+                # deficit is the cut kernel support, not an expansion: there a compression is
+                # corrected whole and an expansion by the fraction near_surface_expansion (0:
+                # not at all, the old rule), at most (1 - beta) rho0, the deficit of a particle
+                # not on the surface.  The old rule's kink at the rest state gives a tank at
+                # rest a growing mode (docs/pressure_field.md: with the surface frozen it blew
+                # up at dt 0.002 s; with the expansion corrected whole it stays at rest).
                 err = self.rho[i] - self.rho_lattice[None]
-                if (near_fs == 1 and near_surface_full == 0) or self.kind[i] == WALL:
+                if self.kind[i] == WALL:
                     err = ti.max(err, 0.0)
+                elif near_fs == 1 and err < 0.0:
+                    err = self.near_surface_expansion[None] * ti.max(err, self.expansion_floor[None])
                 # this step's compression: rho* - rho_t by summation (eq. 17), or from the
                 # velocity divergence, -rho0 dt div u* (a divergence-free projection with a
                 # density-error correction, Hu & Adams 2007; Asai et al. 2012): the summation

@@ -66,9 +66,9 @@ class SolverParams:
     # this step's compression in the PPE source: "density" (eq. 17: rho* - rho_t by
     # summation) or "divergence" (-rho0 dt div u*, Hu & Adams 2007 / Asai et al. 2012)
     ppe_source: str = "density"
-    # the carried density error within 2h of the free surface: "compression" (only a
-    # compression corrected) or "full" (both ways, as in the bulk; see kernels/ppe.py)
-    near_surface_error: str = "compression"
+    # the fraction of a carried density deficit (an expansion) corrected within 2h of the
+    # free surface: 0 corrects only a compression there, 1 both ways as in the bulk (ppe.py)
+    near_surface_expansion: float = 0.0
     # free-surface Dirichlet value: "zero" (p = 0 at the particle, the paper) or
     # "extrapolated" (p = 0 where the water ends, dx/2 outward)
     free_surface_pressure: str = "zero"

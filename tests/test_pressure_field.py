@@ -191,23 +191,25 @@ def test_density_source_is_the_default_and_unchanged(ti_debug):
 
 
 
-def test_near_surface_error_full_corrects_expansion_too(ti_debug):
-    # Law: on a fluid row with a free-surface neighbour the carried error is
-    # max(rho_t - rho_lat, 0) with near_surface_error "compression" (the default) and
-    # rho_t - rho_lat with "full"; rows away from the surface are the same in both
-    dt = 0.002
+def test_near_surface_expansion_against_its_formula(ti_debug):
+    # Law: on a fluid row with a free-surface neighbour the carried error err = rho_t - rho_lat
+    # enters the source whole where it is a compression and as k max(err, -(1 - beta) rho0)
+    # where it is an expansion, k = near_surface_expansion (default 0); rows away from the
+    # surface are the same for every k
+    dt, k = 0.002, 0.4
     rows = {}
-    for mode in ("compression", "full"):
-        sol, s, ps = tank_solver(near_surface_error=mode)
+    for frac in (0.0, k):
+        sol, s, ps = tank_solver(near_surface_expansion=frac)
         step_to_ppe(sol, dt)
-        rows[mode] = sol
-    sol = rows["full"]
+        rows[frac] = sol
+    sol = rows[k]
+    floor = -(1.0 - sol.params.beta) * RHO0
     rho, rs = sol.rho.to_numpy(), sol.rho_star.to_numpy()
     kind, unknown = sol.kind.to_numpy(), sol.unknown.to_numpy() == 1
     cnt, nbr = sol.grid.nbr_count.to_numpy(), sol.grid.nbr.to_numpy()
     fs = sol.free_surface.to_numpy() == 1
     xs = sol.xs.to_numpy()
-    rhs_c, rhs_f = rows["compression"].ppe.rhs.to_numpy(), sol.ppe.rhs.to_numpy()
+    rhs_c, rhs_f = rows[0.0].ppe.rhs.to_numpy(), sol.ppe.rhs.to_numpy()
     scale = (sol.mass_val / RHO0) / (RHO0 * dt * dt)
     rho_lat = sol.ppe.rho_lattice_val
     near_checked = expanded = far_checked = 0
@@ -219,7 +221,8 @@ def test_near_surface_error_full_corrects_expansion_too(ti_debug):
             continue
         comp, err = rs[i] - rho[i], rho[i] - rho_lat
         if np.any(fs[js] & (kind[js] == FLUID)):
-            assert rhs_f[i] == pytest.approx(scale * (comp + err), rel=1e-9, abs=1e-6)
+            part = err if err >= 0 else k * max(err, floor)
+            assert rhs_f[i] == pytest.approx(scale * (comp + part), rel=1e-9, abs=1e-6)
             assert rhs_c[i] == pytest.approx(scale * (comp + max(err, 0.0)), rel=1e-9, abs=1e-6)
             near_checked += 1
             expanded += err < -1e-6 * RHO0

@@ -109,6 +109,31 @@ def test_cg_failure_stops_run_and_keeps_last_good_state(tmp_path):
     assert "metrics" not in js
 
 
+def test_runaway_speed_stops_run_and_keeps_last_good_state(tmp_path):
+    # a particle thrown at 10 times the free fall over the domain's height (sqrt(2 g L_y))
+    # is a blow-up: the run stops with a diagnostic instead of creeping on at a vanishing dt
+    from app.simulation import BlowUp, Simulation
+    sc = get_scene("hydrostatic")
+    s = sc.resolve({"dx": 0.04, "t_end": 1.0})
+    out = str(tmp_path / "run")
+    kicked = {}
+
+    def kick(sim):
+        if sim.solver.step_count == 3 and not kicked:
+            v = sim.solver.v.to_numpy()
+            f = np.flatnonzero(sim.solver.kind.to_numpy() == 0)
+            v[f[len(f) // 2]] = [0.0, 1.2 * sim.speed_limit]
+            sim.solver.v.from_numpy(v)
+            kicked["limit"] = sim.speed_limit
+    with pytest.raises(BlowUp) as e:
+        run_scene(sc, s, out, quiet=True, extra_callbacks={"kick": (kick, lambda sim: True)})
+    dom = sc.create_particles(s).domain
+    assert kicked["limit"] == pytest.approx(10 * np.sqrt(2 * 9.81 * (dom[3] - dom[2])))
+    assert "free fall" in str(e.value)
+    assert os.path.exists(os.path.join(out, "INCOMPLETE"))
+    assert os.path.exists(os.path.join(out, "last_good.npz"))
+
+
 def test_cli_blow_up_exit_code(tmp_path):
     from app.cli import main
     out = str(tmp_path / "run")
