@@ -24,7 +24,7 @@ class PressureCorrector:
     """u_{t+1}, r_{t+1} from u*, r* and p; the fluid's largest speed, kinetic energy and
     count as it goes."""
 
-    def __init__(self, state: ParticleState, grid: NeighbourGrid, params):
+    def __init__(self, state: ParticleState, grid: NeighbourGrid, params, ppe):
         prm = params
         fp = state.fp
         self.N = state.N
@@ -38,6 +38,9 @@ class PressureCorrector:
         self.kind, self.alive, self.free_surface = state.kind, state.alive, state.free_surface
         self.rho_of = state.rho_of
         self.nbr_count, self.nbr = grid.nbr_count, grid.nbr
+        # density_error_correction "position": the error solve's p_err moves positions only
+        self.p_err = ppe.p_err if ppe.split_error else state.p
+        self.split_error = 1 if ppe.split_error else 0
         self.contact = scalar_field(fp, prm.wall_contact * state.dx)
         self.contacts = ti.field(ti.i32, shape=())
         self.max_speed = ti.field(fp, shape=())
@@ -46,11 +49,11 @@ class PressureCorrector:
 
     def correct(self, dt: float) -> float:
         """The corrector; returns the largest fluid speed."""
-        self._corrector(dt, self.gradient, self.trapezoid, self.record_acc)
+        self._corrector(dt, self.gradient, self.trapezoid, self.record_acc, self.split_error)
         return float(self.max_speed[None])
 
     @ti.func
-    def grad_p_symmetric(self, i):
+    def grad_p_symmetric(self, i, p: ti.template()):
         """(grad p / rho)_i = sum_j m_j (p_i/rho_i^2 + p_j/rho_j^2) grad_i W_ij (paper, eq. 7)."""
         h, m = self.h[None], self.mass[None]
         rhoi = self.rho_star[i]
@@ -61,12 +64,12 @@ class PressureCorrector:
             r = rij.norm()
             if r < 2.0 * h and r > 0.0 and self.alive[j] == 1:
                 rhoj = self.rho_of(j, self.rho_star)
-                gp += m * (self.p[i] / (rhoi * rhoi) + self.p[j] / (rhoj * rhoj)) * \
+                gp += m * (p[i] / (rhoi * rhoi) + p[j] / (rhoj * rhoj)) * \
                     dwdr_cubic(r, h) / r * rij
         return gp
 
     @ti.func
-    def grad_p_corrected(self, i):
+    def grad_p_corrected(self, i, p: ti.template()):
         """(grad p / rho0)_i = B_i^-1 sum_j V_j (p_j - p_i) grad_i W_ij / rho0, with
         B_i = sum_j V_j (r_j - r_i) (x) grad_i W_ij (kernel gradient correction, Bonet & Lok
         1999, as in Lind et al. 2012): exact for a linear p even where the support is cut,
@@ -81,7 +84,7 @@ class PressureCorrector:
             r = rij.norm()
             if r < 2.0 * h and r > 0.0 and self.alive[j] == 1:
                 gw = dwdr_cubic(r, h) / r * rij
-                s += vol * (self.p[j] - self.p[i]) * gw
+                s += vol * (p[j] - p[i]) * gw
                 B += vol * (-rij).outer_product(gw)
         det = B.determinant()
         gp = s
@@ -90,8 +93,10 @@ class PressureCorrector:
         return gp / rho0
 
     @ti.kernel
-    def _corrector(self, dt: ti.f64, corrected: ti.i32, trapezoid: ti.i32, record_acc: ti.i32):
-        """u_{t+1} = u* - (1/rho) grad p dt; r_{t+1} = r_t + (u_{t+1} + u_t)/2 dt (eq. 19)."""
+    def _corrector(self, dt: ti.f64, corrected: ti.i32, trapezoid: ti.i32, record_acc: ti.i32,
+                   split_error: ti.i32):
+        """u_{t+1} = u* - (1/rho) grad p dt; r_{t+1} = r_t + (u_{t+1} + u_t)/2 dt (eq. 19);
+        with split_error also r_{t+1} -= dt^2 (1/rho) grad p_err (the position correction)."""
         m = self.mass[None]
         self.max_speed[None] = 0.0
         self.kinetic[None] = 0.0
@@ -99,10 +104,15 @@ class PressureCorrector:
         for i in range(self.N):
             if self.alive[i] == 1 and self.kind[i] == FLUID:
                 gp = ti.Vector([0.0, 0.0])
+                shift = ti.Vector([0.0, 0.0])
                 if corrected == 1 or (corrected == 2 and self.free_surface[i] == 1):
-                    gp = self.grad_p_corrected(i)
+                    gp = self.grad_p_corrected(i, self.p)
+                    if split_error == 1:
+                        shift = -self.grad_p_corrected(i, self.p_err) * dt * dt
                 else:
-                    gp = self.grad_p_symmetric(i)
+                    gp = self.grad_p_symmetric(i, self.p)
+                    if split_error == 1:
+                        shift = -self.grad_p_symmetric(i, self.p_err) * dt * dt
                 vnew = self.vs[i] - gp * dt
                 # Wall contact: a particle within `contact` of a wall or dummy particle loses
                 # the velocity component that closes the gap (an inelastic collision).  In
@@ -130,6 +140,8 @@ class PressureCorrector:
                     self.x[i] = self.x[i] + 0.5 * (vnew + self.v[i]) * dt
                 else:                  # r* + du** dt: the positions the PPE made density-invariant
                     self.x[i] = self.x[i] + vnew * dt
+                if split_error == 1:
+                    self.x[i] += shift
                 self.v[i] = vnew
                 sp = vnew.norm()
                 ti.atomic_max(self.max_speed[None], sp)

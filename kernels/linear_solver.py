@@ -209,13 +209,13 @@ class ConjugateGradient:
                         self.cg_done[None] = 2      # breakdown: not SPD here
         return self.cg_done[None]
 
-    def solve(self, tol: float, max_iter: int):
+    def solve(self, tol: float, max_iter: int, build: bool = True):
         """Conjugate gradients on A p = b, warm-started from the current p.
         Returns (iterations, relative residual |r|/|b|, converged).  A launch and a read of
         a field each cost tens of microseconds here: the start is one kernel, each batch of
         iterations one kernel that returns the done flag, the result one read."""
         mg = self.multigrid is not None
-        if mg:
+        if mg and build:           # build False: the matrix is the last solve's
             self.multigrid.build()
         done = self._cg_begin(tol * tol, max_iter, mg)
         while done == 0:

@@ -67,6 +67,13 @@ class PressurePoisson:
         self.diag = ti.field(fp, shape=n)
         self.rhs = ti.field(fp, shape=n)
         self.dummy_compression = ti.field(fp, shape=n)   # on walls: their dummies' rho* - rho_t
+        # density_error_correction "position": the carried error's share of the source is solved
+        # for apart (rhs_err -> p_err, with the same matrix) and moves positions only
+        self.split_error = prm.density_error_correction == "position"
+        if self.split_error:
+            self.rhs_err = ti.field(fp, shape=n)
+            self.p_err = ti.field(fp, shape=n)       # also the warm start of the next error solve
+            self.p_div = ti.field(fp, shape=n)       # the velocity solve's p, kept during it
         self.overflow = ti.field(ti.i32, shape=())
         # the operator: "stored" rows (the coefficients above) or "matrix_free", recomputed
         # from the positions in every product (the rows are still stored where the
@@ -165,6 +172,8 @@ class PressurePoisson:
             self.row_count[i] = 0
             self.diag[i] = 0.0
             self.rhs[i] = 0.0
+            if ti.static(self.split_error):
+                self.rhs_err[i] = 0.0
         for i in range(self.N):
             if self.unknown[i] == 1:
                 diag = 0.0
@@ -224,8 +233,15 @@ class PressurePoisson:
                 comp = self.rho_star[i] - self.rho[i]
                 if divergence == 1 and self.kind[i] == FLUID:
                     comp = -rho0 * dt * self.velocity_divergence(i)
-                src = (comp + self.dummy_compression[i] +
-                       self.alpha[None] * err) / (rho0 * dt * dt)
+                src = 0.0
+                if ti.static(self.split_error):
+                    # the velocity's source is this step's compression alone; the carried
+                    # error goes to the position solve (compression only on a wall, as err)
+                    src = (comp + self.dummy_compression[i]) / (rho0 * dt * dt)
+                    self.rhs_err[i] = vol * self.alpha[None] * err / (rho0 * dt * dt)
+                else:
+                    src = (comp + self.dummy_compression[i] +
+                           self.alpha[None] * err) / (rho0 * dt * dt)
                 if self.kind[i] == WALL:
                     src = ti.max(src, 0.0)      # a wall pushes, it never pulls
                 self.row_count[i] = ti.min(cnt, self.max_row)
@@ -329,6 +345,38 @@ class PressurePoisson:
                                 not (self.kind[m] == DUMMY and self.wall_of[m] == i):
                             s -= self.ppe_coef(m, d, r) * v[u]
         return s
+
+    @ti.kernel
+    def begin_error_solve(self):
+        """density_error_correction "position": keep the velocity solve's p, and put the error
+        solve's warm start and right-hand side where the linear solver reads them."""
+        for i in range(self.N):
+            self.p_div[i] = self.p[i]
+            self.p[i] = self.p_err[i]
+            b = self.rhs[i]
+            self.rhs[i] = self.rhs_err[i]
+            self.rhs_err[i] = b
+
+    @ti.kernel
+    def end_error_solve(self):
+        """The error solve's result to p_err (0 on particles without an unknown; a dummy takes
+        its wall particle's value, no hydrostatic increment: the error solve has no gravity),
+        the velocity solve's p and right-hand side back."""
+        for i in range(self.N):
+            e = self.p[i]
+            if self.unknown[i] == 0:
+                e = 0.0
+            self.p_err[i] = e
+            self.p[i] = self.p_div[i]
+            b = self.rhs[i]
+            self.rhs[i] = self.rhs_err[i]
+            self.rhs_err[i] = b
+        for i in range(self.N):
+            if self.kind[i] == DUMMY:
+                w = self.wall_of[i]
+                self.p_err[i] = 0.0
+                if self.unknown[w] == 1:
+                    self.p_err[i] = self.p_err[w]
 
     @ti.kernel
     def dummy_pressure(self, clip: ti.i32):

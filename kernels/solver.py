@@ -66,6 +66,11 @@ class SolverParams:
     # this step's compression in the PPE source: "density" (eq. 17: rho* - rho_t by
     # summation) or "divergence" (-rho0 dt div u*, Hu & Adams 2007 / Asai et al. 2012)
     ppe_source: str = "density"
+    # the carried density error (rho_t - rho_lat, times alpha): "velocity" (eq. 17: in the one
+    # source, corrected through the velocity) or "position" (solved for apart with the same
+    # matrix, and its displacement -dt^2 grad p_err / rho given to the positions alone; the
+    # density-invariant position correction of Hu & Adams 2007): p is then the velocity's
+    density_error_correction: str = "velocity"
     # the fraction of a carried density deficit (an expansion) corrected within 2h of the
     # free surface: 0 corrects only a compression there, 1 both ways as in the bulk (ppe.py)
     near_surface_expansion: float = 0.0
@@ -132,7 +137,7 @@ class ISPHSolver:
         self.ppe = PressurePoisson(st, self.grid, prm)
         self.linear_solver = ConjugateGradient(st, self.ppe, prm.cg_preconditioner,
                                                grid=self.grid)
-        self.corrector = PressureCorrector(st, self.grid, prm)
+        self.corrector = PressureCorrector(st, self.grid, prm, self.ppe)
         self.shifting = ParticleShifting(st, self.grid, prm.shifting) if prm.shifting > 0 else None
         self.open_end = OpenEnd(st, ps.outlet_x) if ps.outlet_x is not None else None
 
@@ -168,7 +173,8 @@ class ISPHSolver:
                     last_vmax=np.float64(np.nan if self.last_vmax is None else self.last_vmax),
                     removed_total=np.int64(self.removed_total), n=np.int64(self.N),
                     last_nu_t=np.float64(self.predictor.last_nu_t),
-                    last_nu_wall=np.float64(self.predictor.last_nu_wall))
+                    last_nu_wall=np.float64(self.predictor.last_nu_wall),
+                    **({"p_err": self.ppe.p_err.to_numpy()} if self.ppe.split_error else {}))
 
     def restore(self, ck: dict):
         """Load a checkpoint() of a solver built from the same particle set."""
@@ -177,6 +183,8 @@ class ISPHSolver:
         self.x.from_numpy(np.asarray(ck["x"]).astype(self.np_fp))
         self.v.from_numpy(np.asarray(ck["v"]).astype(self.np_fp))
         self.p.from_numpy(np.asarray(ck["p"]).astype(self.np_fp))
+        if self.ppe.split_error and "p_err" in ck:
+            self.ppe.p_err.from_numpy(np.asarray(ck["p_err"]).astype(self.np_fp))
         self.alive.from_numpy(np.asarray(ck["alive"]).astype(np.int32))
         self.t = float(ck["t"])
         self.step_count = int(ck["step_count"])
@@ -210,8 +218,16 @@ class ISPHSolver:
         self.ppe.assemble(dt)
 
     def solve_pressure(self, tol: float, max_iter: int):
-        """Step 5: CG on the PPE, warm-started; (iterations, relative residual, converged)."""
-        return self.linear_solver.solve(tol, max_iter)
+        """Step 5: CG on the PPE, warm-started; (iterations, relative residual, converged).
+        With density_error_correction "position" also the error's solve (same matrix, its own
+        warm start): the iterations are the sum, the residual the larger."""
+        it, res, ok = self.linear_solver.solve(tol, max_iter)
+        if self.ppe.split_error:
+            self.ppe.begin_error_solve()
+            it2, res2, ok2 = self.linear_solver.solve(tol, max_iter, build=False)
+            self.ppe.end_error_solve()
+            it, res, ok = it + it2, max(res, res2), ok and ok2
+        return it, res, ok
 
     def true_residual(self) -> float:
         return self.linear_solver.true_residual()

@@ -149,6 +149,10 @@ ENGINE_SETTINGS = {
     "ppe_source": Spec("str", "this step's compression in the PPE source: density (eq. 17, "
                        "rho* - rho_t by summation) or divergence (-rho0 dt div u*)",
                        choices=["density", "divergence"]),
+    "density_error_correction": Spec("str", "the carried density error: velocity (eq. 17, in "
+                                     "the one PPE source) or position (solved for apart, "
+                                     "moving the positions only; p is the velocity's)",
+                                     choices=["velocity", "position"]),
     "near_surface_expansion": Spec("float", "fraction of a carried density deficit corrected "
                                    "within 2h of the free surface (a compression is corrected "
                                    "whole): 0 none, 1 whole as in the bulk", min=0.0, max=1.0),
@@ -221,7 +225,7 @@ ENGINE_DEFAULTS = {
     "dx": 0.01, "h_over_dx": 1.2, "dt": None, "courant": 0.1, "viscous_coef": 0.1,
     "dt_max": 0.002, "surface_coef": 0.02, "cg_tol": 1e-4, "cg_max_iter": 2000, "beta": 0.97,
     "fs_position_divergence": None, "density_relaxation": 1.0, "pressure_gradient": "hybrid",
-    "ppe_source": "density", "near_surface_expansion": 0.0, "free_surface_pressure": "zero", "negative_pressure": "keep",
+    "ppe_source": "density", "near_surface_expansion": 0.0, "density_error_correction": "velocity", "free_surface_pressure": "zero", "negative_pressure": "keep",
     "position_update": "trapezoid", "nu": 1.0e-6,
     "turbulence": "none", "smagorinsky_cs": 0.12, "wall_shear": "no_slip", "wall_roughness": 0.0, "t_end": 1.0, "output_interval": 0.1,
     "gauge_interval": 0.01, "log_every": 1, "precision": "f64", "n_dummy": 2,
@@ -233,7 +237,7 @@ ENGINE_DEFAULTS = {
 
 # the SolverParams fields the engine settings map to
 SOLVER_KEYS = ["h_over_dx", "dt", "courant", "viscous_coef", "dt_max", "surface_coef", "cg_tol", "cg_max_iter",
-               "beta", "fs_position_divergence", "density_relaxation", "ppe_source", "near_surface_expansion",
+               "beta", "fs_position_divergence", "density_relaxation", "ppe_source", "near_surface_expansion", "density_error_correction",
                "free_surface_pressure", "negative_pressure", "pressure_gradient",
                "position_update", "nu", "turbulence", "smagorinsky_cs", "wall_shear", "wall_roughness", "precision", "max_neighbours", "wall_contact",
                "cg_preconditioner", "ppe_operator", "shifting", "fixed_dt_check"]

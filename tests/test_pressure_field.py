@@ -273,3 +273,73 @@ def test_relaxed_divergence_source_keeps_the_dam_break_pressure_clean(tmp_path):
     assert pf["max_tension_share"] <= 0.01
     assert pf["mean_local_noise"] <= 0.035 and pf["max_local_noise"] <= 0.09
     assert summary["metrics"]["front_mean_rel_error"] < 0.11      # the front no worse
+
+
+def test_position_error_correction_splits_the_source(ti_debug):
+    # Law (density_error_correction "position"): the velocity solve's right-hand side is the
+    # velocity mode's less the carried error's share, V_i alpha err_i / (rho0 dt^2), which is
+    # the error solve's right-hand side; fluid rows only (a wall's source is clipped at 0)
+    dt, alpha = 0.002, 0.7
+    rng = np.random.default_rng(3)
+    sols = {}
+    for mode in ("velocity", "position"):
+        sols[mode], s, ps = tank_solver(density_relaxation=alpha, density_error_correction=mode)
+    # the same disordered positions in both (a carried error in every row)
+    x = ps.x.copy()
+    f = ps.kind == FLUID
+    x[f] += rng.normal(0.0, 0.05 * s["dx"], (f.sum(), 2))
+    for sol in sols.values():
+        sol.x.from_numpy(x.astype(sol.np_fp))
+        step_to_ppe(sol, dt)
+    sv, sp = sols["velocity"], sols["position"]
+    kind, unknown = sp.kind.to_numpy(), sp.unknown.to_numpy() == 1
+    rho = sp.rho.to_numpy()
+    err = rho - sp.ppe.rho_lattice_val
+    fs = sp.free_surface.to_numpy() == 1
+    cnt, nbr = sp.grid.nbr_count.to_numpy(), sp.grid.nbr.to_numpy()
+    xs = sp.xs.to_numpy()
+    rhs_v, rhs_p, rhs_e = sv.ppe.rhs.to_numpy(), sp.ppe.rhs.to_numpy(), sp.ppe.rhs_err.to_numpy()
+    scale = (sp.mass_val / RHO0) / (RHO0 * dt * dt)
+    checked = 0
+    for i in np.flatnonzero(unknown & (kind == FLUID)):
+        js = nbr[i, :cnt[i]]
+        r = np.linalg.norm(xs[i] - xs[js], axis=1)
+        if np.any(fs[js[r < 2 * sp.h_val]]):
+            continue                   # near the surface err is clipped (tested above)
+        assert rhs_e[i] == pytest.approx(scale * alpha * err[i], rel=1e-9, abs=1e-9)
+        assert rhs_p[i] + rhs_e[i] == pytest.approx(rhs_v[i], rel=1e-9, abs=1e-6)
+        checked += 1
+    assert checked >= 8 and np.abs(err[unknown & (kind == FLUID)]).max() > 1.0
+    # solved: the error's p_err is kept apart, the velocity's p is what the state shows, a
+    # dummy's p_err is its wall's (no hydrostatic increment)
+    assert sp.solve_pressure(1e-10, 5000)[2]
+    p_err = sp.ppe.p_err.to_numpy()
+    assert np.abs(p_err).max() > 0.0 and np.all(p_err[~unknown & (kind != DUMMY)] == 0.0)
+    d = np.flatnonzero(kind == DUMMY)
+    w = sp.particle_state.wall_of.to_numpy()[d]
+    assert np.array_equal(p_err[d], np.where(unknown[w], p_err[w], 0.0))
+    assert sv.solve_pressure(1e-10, 5000)[2]
+    # linearity away from the walls' clip: p + p_err is the velocity mode's pressure
+    far = unknown & (kind == FLUID) & (xs[:, 1] > 0.1) & (xs[:, 0] > 0.1) & (xs[:, 0] < 0.5)
+    pv, pp = sv.p.to_numpy(), sp.p.to_numpy()
+    assert np.abs((pp + p_err - pv)[far]).max() < 0.05 * np.abs(pv[far]).max()
+
+
+def test_position_error_correction_keeps_the_dam_break_pressure_clean(tmp_path):
+    # Bound: the Martin & Moyce column to t = 0.16 s (snapshots every 5 ms, one thread) with
+    # density_error_correction position: measured over 0.2 s (2.5 ms snapshots) tension share
+    # 0.000 and local noise 0.024 mean / 0.061 largest (rho0 g H), front 9.75 %, against 0.35,
+    # 0.17 / 0.35 and 9.19 % by default; bounds with a margin
+    from app.runner import run_scene
+    from scenes import get_scene
+    import json
+    sc = get_scene("dambreak")
+    s = sc.resolve({"t_end": 0.16, "output_interval": 0.005,
+                    "density_error_correction": "position"})
+    out = str(tmp_path / "dam")
+    summary = run_scene(sc, s, out, force=True, quiet=True, threads=1, make_report=False)
+    pf = json.load(open(os.path.join(out, "summary.json")))["pressure_field"]
+    assert pf["snapshots"] >= 30
+    assert pf["max_tension_share"] <= 0.01
+    assert pf["mean_local_noise"] <= 0.035 and pf["max_local_noise"] <= 0.09
+    assert summary["metrics"]["front_mean_rel_error"] < 0.11
