@@ -225,11 +225,16 @@ def run_task(task: dict) -> dict:
     Runs wherever the executor puts it (a local thread, a Dask worker); writes TASK_FILE
     into the run folder."""
     out = task["out"]
-    cmd = [sys.executable, "-m", "app.cli", "run", task["scene"], "--out", out,
-           "--threads", str(task.get("threads", 1)), "--quiet", "--force",
-           "--arch", task.get("arch", "cpu")]
-    for k, v in task["overrides"].items():
-        cmd += ["--set", f"{k}={yaml_value(v)}"]
+    if task.get("resume"):       # an interrupted run of these settings: on from its checkpoint
+        cmd = [sys.executable, "-m", "app.cli", "resume", out,
+               "--threads", str(task.get("threads", 1)), "--quiet",
+               "--arch", task.get("arch", "cpu")]
+    else:
+        cmd = [sys.executable, "-m", "app.cli", "run", task["scene"], "--out", out,
+               "--threads", str(task.get("threads", 1)), "--quiet", "--force",
+               "--arch", task.get("arch", "cpu")]
+        for k, v in task["overrides"].items():
+            cmd += ["--set", f"{k}={yaml_value(v)}"]
     env = dict(os.environ)
     src = task.get("source_root")
     if src and os.path.isdir(os.path.join(src, "app")):      # run the sweep's own code
@@ -315,6 +320,28 @@ def reusable(run_dir: str, settings: dict, keep_failed: bool = False, defaults=N
         except (OSError, ValueError):
             pass
     return rec
+
+
+def resumable(run_dir: str, settings: dict, defaults=None) -> bool:
+    """Whether run_dir holds an interrupted run of these settings (same_settings) that can
+    go on from its checkpoint: marked INCOMPLETE, a checkpoint on disk, and no summary that
+    says it finished or blew up.  A paper-quality case of hours is then not started again
+    from t = 0 after a stop (SIGINT/SIGTERM write a checkpoint, a kill leaves the last
+    periodic one)."""
+    if not os.path.exists(os.path.join(run_dir, INCOMPLETE)):
+        return False
+    if not any(os.path.exists(os.path.join(run_dir, f))
+               for f in ("checkpoint.npz", "checkpoint.prev.npz")):
+        return False
+    summary = read_summary(run_dir)
+    if summary is not None and summary.get("status") in ("finished", "failed"):
+        return False
+    try:
+        with open(os.path.join(run_dir, "config.yaml")) as f:
+            cfg = yaml.safe_load(f) or {}
+    except (OSError, yaml.YAMLError):
+        return False
+    return same_settings(cfg.get("settings") or {}, settings, defaults)
 
 
 # ------------------------------------------------------------------ executors
@@ -635,7 +662,8 @@ def run_sweep(scene, vary: dict, sets: dict, out: str, jobs: int = 1, scheduler=
         else:
             todo.append({"name": t["name"], "scene": scene_arg, "out": t["out"],
                          "overrides": t["overrides"], "threads": threads, "arch": arch,
-                         "timeout": timeout, "source_root": source_root()})
+                         "timeout": timeout, "source_root": source_root(),
+                         "resume": resumable(t["out"], t["settings"], scene.defaults())})
     from app.output import write_yaml
     write_yaml(os.path.join(out, "sweep.yaml"), {
         "scene": scene.name, "vary": {k: [format_value(x) for x in v] for k, v in vary.items()},

@@ -141,7 +141,7 @@ def run_validation(quality="quick", repeat=None, jobs=1, scheduler=None, cases=N
                    sets=None, out="validation", log=print) -> dict:
     from app.output import write_json
     from app.runner import git_revision
-    from app.sweep import DaskExecutor, LocalExecutor, reusable, run_task
+    from app.sweep import DaskExecutor, LocalExecutor, resumable, reusable, run_task
     from scenes import get_scene
     if quality not in QUALITY_REPEAT:
         raise SettingError(f"--quality must be quick or paper, got {quality!r}")
@@ -159,9 +159,12 @@ def run_validation(quality="quick", repeat=None, jobs=1, scheduler=None, cases=N
         if rec is not None:
             records[t["name"]] = rec
         else:
+            t["resume"] = resumable(t["out"], t["settings"], defaults)
             todo.append(t)
+    resumed = sum(1 for t in todo if t["resume"])
     log(f"isph validate ({quality}): {len(chosen)} cases x {repeat} runs, "
-        f"{len(tasks) - len(todo)} already done, {len(todo)} to run")
+        f"{len(tasks) - len(todo)} already done, {len(todo)} to run"
+        + (f" ({resumed} from their checkpoints)" if resumed else ""))
     if todo:
         ex = DaskExecutor(scheduler) if scheduler else LocalExecutor(jobs)
         try:

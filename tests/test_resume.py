@@ -99,6 +99,31 @@ def test_sigint_checkpoints_and_resume_matches(reference, tmp_path):
     assert_same_run(reference, out)
 
 
+def test_sweep_task_goes_on_from_an_interrupted_runs_checkpoint(reference, tmp_path):
+    # isph validate / sweep: a run folder holding an interrupted run of the same settings
+    # is resumed, not started again, and the result is the uninterrupted run's
+    from app.sweep import resumable, run_task
+    from scenes import get_scene
+    out = str(tmp_path / "run")
+    proc = start("run", "dambreak", "--out", out, *SETS)
+    wait_until(out, 0.04, proc)
+    proc.send_signal(signal.SIGINT)
+    proc.communicate(timeout=120)
+    sc = get_scene("dambreak")
+    over = {"t_end": 0.1, "output_interval": 0.02}
+    s = sc.resolve(over)
+    assert resumable(out, s, sc.defaults())
+    assert not resumable(out, sc.resolve({**over, "dx": 0.004}), sc.defaults())
+    assert not resumable(reference, sc.resolve(over), sc.defaults())     # finished: reused
+    t_stop = log_t(out)
+    rec = run_task({"name": "run", "scene": "dambreak", "out": out, "overrides": over,
+                    "threads": 1, "resume": True, "source_root": ROOT})
+    assert rec["rc"] == 0, rec["stderr_tail"]
+    assert "resume" in rec["command"] and rec["summary"]["status"] == "finished"
+    assert 0.04 <= t_stop < 0.1
+    assert_same_run(reference, out)
+
+
 def test_killed_run_resumes_from_periodic_checkpoint(reference, tmp_path):
     """SIGKILL leaves no chance to write anything: the run goes on from the last periodic
     checkpoint, and the rows written after it are cut away."""
