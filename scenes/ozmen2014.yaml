@@ -15,6 +15,15 @@ beta: 0.97
 # the bed's turbulent shear by the law of the wall (smooth bed), not the laminar no-slip of
 # the paper: the reflected bore came 0.4-0.7 h0 late without it (docs/speed_accuracy.md)
 wall_shear: log_law
+# the density error corrected through the positions, not the velocity (Hu & Adams 2007;
+# docs/pressure_field.md): the pressure without eq. 17's oscillation (water below -0.1 rho0 g h0
+# 0.06 % against 8.7 %), and with it the step at Courant 0.25 without the free-surface bound
+# (5,280-5,306 steps against 13,630) keeps both tables under the paper's (docs/validation/
+# paper_hump_position_c025.md); the paper's own scheme: density_error_correction=velocity
+# courant=0.1 surface_coef=0.02
+density_error_correction: position
+courant: 0.25
+surface_coef: 0.0
 t_end: 9.5                # s (T = 59.5)
 output_interval: 0.25
 gauge_interval: 0.01
