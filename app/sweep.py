@@ -302,12 +302,7 @@ def reusable(run_dir: str, settings: dict, keep_failed: bool = False, defaults=N
     failed = keep_failed and summary.get("status") == "failed"
     if not (done or failed):
         return None
-    try:
-        with open(os.path.join(run_dir, "config.yaml")) as f:
-            cfg = yaml.safe_load(f) or {}
-    except (OSError, yaml.YAMLError):
-        return None
-    if not same_settings(cfg.get("settings") or {}, settings, defaults):
+    if not stored_settings_match(run_dir, settings, defaults):
         return None
     rec = {"summary": summary, "reused": True}
     tf = os.path.join(run_dir, TASK_FILE)
@@ -336,6 +331,12 @@ def resumable(run_dir: str, settings: dict, defaults=None) -> bool:
     summary = read_summary(run_dir)
     if summary is not None and summary.get("status") in ("finished", "failed"):
         return False
+    return stored_settings_match(run_dir, settings, defaults)
+
+
+def stored_settings_match(run_dir: str, settings: dict, defaults=None) -> bool:
+    """Whether the run folder's config.yaml holds `settings` (same_settings); False where it
+    cannot be read."""
     try:
         with open(os.path.join(run_dir, "config.yaml")) as f:
             cfg = yaml.safe_load(f) or {}

@@ -39,8 +39,9 @@ class PressureCorrector:
         self.rho_of = state.rho_of
         self.nbr_count, self.nbr = grid.nbr_count, grid.nbr
         # density_error_correction "position": the error solve's p_err moves positions only
-        self.p_err = ppe.p_err if ppe.split_error else state.p
-        self.split_error = 1 if ppe.split_error else 0
+        self.split_error = ppe.split_error
+        if self.split_error:
+            self.p_err = ppe.p_err
         self.contact = scalar_field(fp, prm.wall_contact * state.dx)
         self.contacts = ti.field(ti.i32, shape=())
         self.max_speed = ti.field(fp, shape=())
@@ -49,7 +50,7 @@ class PressureCorrector:
 
     def correct(self, dt: float) -> float:
         """The corrector; returns the largest fluid speed."""
-        self._corrector(dt, self.gradient, self.trapezoid, self.record_acc, self.split_error)
+        self._corrector(dt, self.gradient, self.trapezoid, self.record_acc)
         return float(self.max_speed[None])
 
     @ti.func
@@ -93,10 +94,9 @@ class PressureCorrector:
         return gp / rho0
 
     @ti.kernel
-    def _corrector(self, dt: ti.f64, corrected: ti.i32, trapezoid: ti.i32, record_acc: ti.i32,
-                   split_error: ti.i32):
+    def _corrector(self, dt: ti.f64, corrected: ti.i32, trapezoid: ti.i32, record_acc: ti.i32):
         """u_{t+1} = u* - (1/rho) grad p dt; r_{t+1} = r_t + (u_{t+1} + u_t)/2 dt (eq. 19);
-        with split_error also r_{t+1} -= dt^2 (1/rho) grad p_err (the position correction)."""
+        with the position correction also r_{t+1} -= dt^2 (1/rho) grad p_err."""
         m = self.mass[None]
         self.max_speed[None] = 0.0
         self.kinetic[None] = 0.0
@@ -107,11 +107,11 @@ class PressureCorrector:
                 shift = ti.Vector([0.0, 0.0])
                 if corrected == 1 or (corrected == 2 and self.free_surface[i] == 1):
                     gp = self.grad_p_corrected(i, self.p)
-                    if split_error == 1:
+                    if ti.static(self.split_error):
                         shift = -self.grad_p_corrected(i, self.p_err) * dt * dt
                 else:
                     gp = self.grad_p_symmetric(i, self.p)
-                    if split_error == 1:
+                    if ti.static(self.split_error):
                         shift = -self.grad_p_symmetric(i, self.p_err) * dt * dt
                 vnew = self.vs[i] - gp * dt
                 # Wall contact: a particle within `contact` of a wall or dummy particle loses
@@ -140,7 +140,7 @@ class PressureCorrector:
                     self.x[i] = self.x[i] + 0.5 * (vnew + self.v[i]) * dt
                 else:                  # r* + du** dt: the positions the PPE made density-invariant
                     self.x[i] = self.x[i] + vnew * dt
-                if split_error == 1:
+                if ti.static(self.split_error):
                     self.x[i] += shift
                 self.v[i] = vnew
                 sp = vnew.norm()

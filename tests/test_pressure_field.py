@@ -255,17 +255,16 @@ def test_run_writes_pressure_probes_and_field_quality(tmp_path):
     assert sc.pressure_colour_range(s) == (-RHO0 * G * 0.4, RHO0 * G * 0.4)
 
 
-def test_relaxed_divergence_source_keeps_the_dam_break_pressure_clean(tmp_path):
-    # Bound: the Martin & Moyce column to t = 0.16 s (snapshots every 5 ms, one thread) with
-    # ppe_source divergence and density_relaxation 0.01: measured tension share 0.004 and
-    # local noise 0.026 mean / 0.065 largest (rho0 g H) over 0.2 s, against 0.57 and
-    # 0.17 / 0.38 with eq. 17's source (alpha = 1); bounds with a margin
+
+def assert_clean_dam_break(tmp_path, **settings):
+    """The Martin & Moyce column to t = 0.16 s (snapshots every 5 ms, one thread) with
+    `settings`: at most 1 % of the water below -0.1 rho0 g H in any snapshot, local noise
+    <= 0.035 mean and <= 0.09 largest (rho0 g H), the front's mean error under 11 %."""
     from app.runner import run_scene
     from scenes import get_scene
     import json
     sc = get_scene("dambreak")
-    s = sc.resolve({"t_end": 0.16, "output_interval": 0.005, "ppe_source": "divergence",
-                    "density_relaxation": 0.01})
+    s = sc.resolve({"t_end": 0.16, "output_interval": 0.005, **settings})
     out = str(tmp_path / "dam")
     summary = run_scene(sc, s, out, force=True, quiet=True, threads=1, make_report=False)
     pf = json.load(open(os.path.join(out, "summary.json")))["pressure_field"]
@@ -273,6 +272,13 @@ def test_relaxed_divergence_source_keeps_the_dam_break_pressure_clean(tmp_path):
     assert pf["max_tension_share"] <= 0.01
     assert pf["mean_local_noise"] <= 0.035 and pf["max_local_noise"] <= 0.09
     assert summary["metrics"]["front_mean_rel_error"] < 0.11      # the front no worse
+
+def test_relaxed_divergence_source_keeps_the_dam_break_pressure_clean(tmp_path):
+    # Bound: the Martin & Moyce column to t = 0.16 s (snapshots every 5 ms, one thread) with
+    # ppe_source divergence and density_relaxation 0.01: measured tension share 0.004 and
+    # local noise 0.026 mean / 0.065 largest (rho0 g H) over 0.2 s, against 0.57 and
+    # 0.17 / 0.38 with eq. 17's source (alpha = 1); bounds with a margin
+    assert_clean_dam_break(tmp_path, ppe_source="divergence", density_relaxation=0.01)
 
 
 def test_position_error_correction_splits_the_source(ti_debug):
@@ -330,16 +336,4 @@ def test_position_error_correction_keeps_the_dam_break_pressure_clean(tmp_path):
     # density_error_correction position: measured over 0.2 s (2.5 ms snapshots) tension share
     # 0.000 and local noise 0.024 mean / 0.061 largest (rho0 g H), front 9.75 %, against 0.35,
     # 0.17 / 0.35 and 9.19 % by default; bounds with a margin
-    from app.runner import run_scene
-    from scenes import get_scene
-    import json
-    sc = get_scene("dambreak")
-    s = sc.resolve({"t_end": 0.16, "output_interval": 0.005,
-                    "density_error_correction": "position"})
-    out = str(tmp_path / "dam")
-    summary = run_scene(sc, s, out, force=True, quiet=True, threads=1, make_report=False)
-    pf = json.load(open(os.path.join(out, "summary.json")))["pressure_field"]
-    assert pf["snapshots"] >= 30
-    assert pf["max_tension_share"] <= 0.01
-    assert pf["mean_local_noise"] <= 0.035 and pf["max_local_noise"] <= 0.09
-    assert summary["metrics"]["front_mean_rel_error"] < 0.11
+    assert_clean_dam_break(tmp_path, density_error_correction="position")
