@@ -357,18 +357,19 @@ def test_error_solve_stops_at_its_own_tolerance(ti_debug):
 
 def test_position_error_correction_keeps_the_dam_break_pressure_clean(tmp_path):
     # Bound: the Martin & Moyce column to t = 0.16 s (snapshots every 5 ms, one thread) with
-    # density_error_correction position at eq. 20's Courant 0.1 and the free-surface bound
-    # 0.02 sqrt(l0/g): measured over 0.2 s (2.5 ms snapshots) tension share 0.000 and local
+    # density_error_correction position (at the defaults' Courant 0.1 and free-surface bound
+    # 0.02 sqrt(l0/g)): measured over 0.2 s (2.5 ms snapshots) tension share 0.000 and local
     # noise 0.024 mean / 0.061 largest (rho0 g H), front 9.75 %, against 0.35, 0.17 / 0.35 and
     # 9.19 % with eq. 17's correction; bounds with a margin
     assert_clean_dam_break(tmp_path, density_error_correction="position", courant=0.1,
                            surface_coef=0.02, dt_max=0.002, error_cg_tol=0.0)
 
 
-def test_default_dam_break_pressure_is_clean(tmp_path):
-    # Bound: the dam break at its defaults (the position correction at Courant 0.4, dt <=
-    # 0.1 sqrt(l0/g) and 0.004 s, the error's solve to 1e-2): measured over 0.2 s (2.5 ms
+def test_hump_scheme_keeps_the_dam_break_pressure_clean(tmp_path):
+    # Bound: the dam break with the hump's scheme (the position correction at Courant 0.4,
+    # dt <= 0.1 sqrt(l0/g) and 0.004 s, the error's solve to 1e-2): measured over 0.2 s (2.5 ms
     # snapshots, 3 runs sd 1e-6 dx apart) tension share 0.000, local noise 0.012 mean, front
-    # 8.3 %, in 223 steps (938-942 with eq. 17's correction at Courant 0.1: tension share
+    # 8.3 %, in 224-225 steps (938-942 with eq. 17's correction at Courant 0.1: tension share
     # 0.46-0.55, noise 0.175, front 9.18 %); bounds with a margin
-    assert_clean_dam_break(tmp_path)
+    assert_clean_dam_break(tmp_path, density_error_correction="position", courant=0.4,
+                           dt_max=0.004, error_cg_tol=0.01, surface_coef=0.1)

@@ -16,8 +16,8 @@ import pytest
 
 ISPH = [sys.executable, "-m", "app.cli"]
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
-# Courant 0.1 (the dam break's default is 0.4): about 250 steps to 0.1 s, so that the log's
-# 50-row flushes land before the times the tests wait for
+# Courant 0.1 (the dam break's default, pinned: at 0.4 the run to 0.1 s is 82 steps, and the
+# log's 50-row flushes would come after the times the tests wait for)
 SETS = ["--set", "t_end=0.1", "--set", "output_interval=0.02", "--set", "courant=0.1",
         "--threads", "1", "--quiet"]
 TOL = 1e-12
