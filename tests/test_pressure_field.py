@@ -361,8 +361,7 @@ def test_position_error_correction_keeps_the_dam_break_pressure_clean(tmp_path):
     # 0.02 sqrt(l0/g)): measured over 0.2 s (2.5 ms snapshots) tension share 0.000 and local
     # noise 0.024 mean / 0.061 largest (rho0 g H), front 9.75 %, against 0.35, 0.17 / 0.35 and
     # 9.19 % with eq. 17's correction; bounds with a margin
-    assert_clean_dam_break(tmp_path, density_error_correction="position", courant=0.1,
-                           surface_coef=0.02, dt_max=0.002, error_cg_tol=0.0)
+    assert_clean_dam_break(tmp_path, density_error_correction="position")
 
 
 def test_hump_scheme_keeps_the_dam_break_pressure_clean(tmp_path):
