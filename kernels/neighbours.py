@@ -2,7 +2,8 @@
 
 Particles are binned by a counting sort (count per cell, prefix sum, scatter); each alive
 particle's list holds every alive j != i within r_list = 2h + skin (a Verlet list: it stays
-valid while no particle has moved more than skin/2).  The grid spans the particle set's
+valid while no particle has moved more than skin/2, so `ensure` builds it again only when a
+particle has moved that far since the last build, or a particle was added or removed).  The grid spans the particle set's
 domain; a particle outside it (or NaN) has escaped, which stops the step.
 """
 
@@ -45,6 +46,12 @@ class NeighbourGrid:
         self.nbr = ti.field(ti.i32, shape=(n, self.max_nbr))
         self.overflow = ti.field(ti.i32, shape=())
         self.escaped = ti.field(ti.i32, shape=())
+        # the positions and alive flags at the last build (what `ensure` measures against)
+        self.half_skin = 0.5 * skin_over_dx * state.dx
+        self.x_built = ti.Vector.field(2, fp, shape=n)
+        self.alive_built = ti.field(ti.i32, shape=n)
+        self.built = False
+        self.builds = 0                  # lists built since the solver was made
 
     @ti.func
     def cell_of(self, r):
@@ -101,6 +108,35 @@ class NeighbourGrid:
                                         self.overflow[None] = 1
                                     cnt += 1
             self.nbr_count[i] = ti.min(cnt, self.max_nbr)
+            self.x_built[i] = pos[i]
+            self.alive_built[i] = self.alive[i]
+
+    @ti.kernel
+    def _move_since_build(self, pos: ti.template()) -> ti.f64:
+        """The largest distance an alive particle has moved since the last build; infinity
+        where one was added or removed since (or a position is NaN)."""
+        d = 0.0
+        for i in range(self.N):
+            if self.alive[i] != self.alive_built[i]:
+                ti.atomic_max(d, ti.math.inf)
+            elif self.alive[i] == 1:
+                m = (pos[i] - self.x_built[i]).norm()
+                if ti.math.isnan(m):
+                    m = ti.math.inf
+                ti.atomic_max(d, ti.cast(m, ti.f64))
+        return d
+
+    def covers(self, pos) -> bool:
+        """Whether the last build's lists still hold every pair within 2h at `pos`."""
+        return self.built and self._move_since_build(pos) <= self.half_skin
+
+    def ensure(self, pos) -> bool:
+        """The lists valid at `pos`: built again unless the last build covers it (`covers`).
+        Returns whether it built."""
+        if self.covers(pos):
+            return False
+        self.build(pos)
+        return True
 
     def build(self, pos):
         """The lists at positions `pos` (the state's x or xs); SolverError on overflow or
@@ -111,6 +147,8 @@ class NeighbourGrid:
         self._prefix_sum()
         self._scatter_sorted()
         self._fill_neighbours(pos)
+        self.built = True
+        self.builds += 1
         if self.overflow[None]:
             self.overflow[None] = 0
             raise SolverError(

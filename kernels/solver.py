@@ -2,7 +2,7 @@
 components of the step, called in the order of method.md's numbered step.
 
 One step, from positions r_t and velocities u_t:
-  1. neighbour list at r_t                                   (neighbours.NeighbourGrid)
+  1. neighbour list valid at r_t (the last one while it covers)  (neighbours.NeighbourGrid)
   2. rho^0 by summation, eq. 14 at r_t                       (density.SummationDensity)
   3. predictor u* = u_t + (g + nu lap u) dt, r* = r_t + u* dt, eqs. 11-12
                                                              (viscosity.ViscousPredictor)
@@ -123,7 +123,7 @@ class StepInfo:
     max_speed: float
     kinetic_energy: float
     n_free_surface: int
-    list_rebuilds: int
+    list_builds: int              # neighbour lists built in the step (0-2)
     timings: dict = field(default_factory=dict)
     dt_cut: bool = False          # a fixed dt was above dt_limit() and was cut to it
 
@@ -173,6 +173,7 @@ class ISPHSolver:
         """Copy a particle set into the fields (also used to restart)."""
         self.particle_state.load(ps)
         self.ppe.load_walls()
+        self.grid.built = False
 
     def state(self) -> dict:
         """Numpy copies of the fields a writer or a test needs."""
@@ -193,7 +194,11 @@ class ISPHSolver:
                     removed_total=np.int64(self.removed_total), n=np.int64(self.N),
                     last_nu_t=np.float64(self.predictor.last_nu_t),
                     last_nu_wall=np.float64(self.predictor.last_nu_wall),
-                    **({"p_err": self.ppe.p_err.to_numpy()} if self.ppe.split_error else {}))
+                    **({"p_err": self.ppe.p_err.to_numpy()} if self.ppe.split_error else {}),
+                    # where the neighbour list was built (restore builds it there again, so
+                    # the sums run in the same order as in the run that was not stopped)
+                    **({"x_built": self.grid.x_built.to_numpy(),
+                        "alive_built": self.grid.alive_built.to_numpy()} if self.grid.built else {}))
 
     def restore(self, ck: dict):
         """Load a checkpoint() of a solver built from the same particle set."""
@@ -204,6 +209,12 @@ class ISPHSolver:
         self.p.from_numpy(np.asarray(ck["p"]).astype(self.np_fp))
         if self.ppe.split_error and "p_err" in ck:
             self.ppe.p_err.from_numpy(np.asarray(ck["p_err"]).astype(self.np_fp))
+        if "x_built" in ck:           # the list as it was: built at its positions, alive flags
+            self.alive.from_numpy(np.asarray(ck["alive_built"]).astype(np.int32))
+            self.grid.x_built.from_numpy(np.asarray(ck["x_built"]).astype(self.np_fp))
+            self.grid.build(self.grid.x_built)
+        else:
+            self.grid.built = False
         self.alive.from_numpy(np.asarray(ck["alive"]).astype(np.int32))
         self.t = float(ck["t"])
         self.step_count = int(ck["step_count"])
@@ -387,17 +398,14 @@ class ISPHSolver:
             dt, dt_cut = self.next_dt()
         tm = {}
         t0 = time.perf_counter()
-        self.build_neighbours(st.x)                                  # 1
+        builds = int(self.grid.ensure(st.x))     # 1 (the last list kept while it covers r_t)
         ti.sync(); t1 = time.perf_counter(); tm["neighbours"] = t1 - t0
 
         self.summation_density(st.x, st.rho)                         # 2
         self.predict(dt)                                             # 3
         ti.sync(); t2 = time.perf_counter(); tm["predictor"] = t2 - t1
 
-        rebuilds = 0
-        if self.predictor.max_disp[None] > 0.5 * prm.skin_over_dx * self.dx:
-            self.build_neighbours(st.xs)     # the list at r_t no longer covers r*
-            rebuilds = 1
+        builds += int(self.grid.ensure(st.xs))   # built again where it does not cover r*
         self.summation_density(st.xs, st.rho_star)                   # 4
         self.classify()
         ti.sync(); t3 = time.perf_counter(); tm["density"] = t3 - t2
@@ -427,5 +435,5 @@ class ISPHSolver:
                         cg_residual=res, cg_converged=ok,
                         n_fluid=int(cor.n_fluid_alive[None]) - removed_now, max_speed=vmax,
                         kinetic_energy=float(cor.kinetic[None]),
-                        n_free_surface=int(self.surface.n_fs[None]), list_rebuilds=rebuilds,
+                        n_free_surface=int(self.surface.n_fs[None]), list_builds=builds,
                         timings=tm, dt_cut=dt_cut)

@@ -71,7 +71,6 @@ class ViscousPredictor:
         self.wall_k_val = wall_shear_factor(prm.h_over_dx, state.dx)
         self.wall_k = scalar_field(fp, self.wall_k_val)
         self.max_acc = ti.field(fp, shape=())
-        self.max_disp = ti.field(fp, shape=())
         self.last_nu_t = 0.0         # largest eddy viscosity nu_t of the last step (0: laminar)
         self.last_nu_wall = 0.0      # largest fluid-wall pair viscosity nu_wall (log law)
 
@@ -79,7 +78,6 @@ class ViscousPredictor:
         """The eddy viscosity and the wall function first where they are on, then u*, r*.
         Needs the neighbour list and rho at r_t."""
         self.max_acc[None] = 0.0
-        self.max_disp[None] = 0.0
         if self.turbulent:
             self.max_nu_t[None] = 0.0
             self.eddy_viscosity()
@@ -205,4 +203,3 @@ class ViscousPredictor:
                 ti.atomic_max(self.max_acc[None], a.norm())
                 self.vs[i] = self.v[i] + a * dt
                 self.xs[i] = self.x[i] + self.vs[i] * dt
-                ti.atomic_max(self.max_disp[None], (self.xs[i] - self.x[i]).norm())

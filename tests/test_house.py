@@ -164,6 +164,60 @@ def test_components_on_their_own(ti_debug):
     assert np.array_equal(grid.nbr_count.to_numpy()[mid], want)
 
 
+def test_neighbour_list_is_kept_while_it_covers(ti_debug):
+    # Law (a Verlet list): the list built at r0 holds every pair within 2h at r as long as
+    # no particle has moved more than skin/2 from r0, so `ensure` keeps it then; it builds
+    # again past skin/2, after a particle is removed, or at a NaN position.  Kept or built,
+    # the pairs within 2h are exactly the ones a fresh build finds.
+    from kernels.neighbours import NeighbourGrid
+    from kernels.particles import FLUID, ParticleSet
+    from kernels.solver import SolverParams
+    from kernels.state import ParticleState, SolverError
+    dx = 0.01
+    k = np.arange(16)
+    x0 = np.column_stack([a.ravel() for a in np.meshgrid(k * dx, k * dx)]) + 0.05
+    n = len(x0)
+    ps = ParticleSet(x=x0, v=np.zeros_like(x0), kind=np.full(n, FLUID), wall_of=np.full(n, -1),
+                     dx=dx, domain=(0.0, 0.3, 0.0, 0.3))
+    prm = SolverParams()
+    st = ParticleState(ps, prm)
+    st.load(ps)
+    grid = NeighbourGrid(st, ps.domain, prm.skin_over_dx, prm.max_neighbours)
+    fresh = NeighbourGrid(st, ps.domain, prm.skin_over_dx, prm.max_neighbours)
+    two_h = 2.0 * st.h_val
+
+    def pairs_within_2h(g, x):
+        cnt, nbr = g.nbr_count.to_numpy(), g.nbr.to_numpy()
+        return {(i, j) for i in range(n) for j in nbr[i, :cnt[i]]
+                if np.linalg.norm(x[i] - x[j]) < two_h}
+
+    assert grid.ensure(st.x) is True and grid.builds == 1        # nothing built yet
+    rng = np.random.default_rng(3)
+    half = grid.half_skin
+    step = rng.normal(size=x0.shape)
+    step *= 0.95 * half / np.linalg.norm(step, axis=1).max()     # everyone under skin/2
+    x1 = x0 + step
+    st.x.from_numpy(x1)
+    assert grid.ensure(st.x) is False and grid.builds == 1
+    fresh.build(st.x)
+    assert pairs_within_2h(grid, x1) == pairs_within_2h(fresh, x1)
+    x2 = x1.copy()
+    x2[7] = x0[7] + [1.05 * half, 0.0]                            # one particle past skin/2
+    st.x.from_numpy(x2)
+    assert grid.ensure(st.x) is True and grid.builds == 2
+    assert grid.ensure(st.x) is False and grid.builds == 2        # built where it stands
+    alive = st.alive.to_numpy()
+    alive[11] = 0                                                 # a particle removed
+    st.alive.from_numpy(alive)
+    assert grid.ensure(st.x) is True and grid.builds == 3
+    assert all(11 not in pair for pair in pairs_within_2h(grid, x2))
+    x3 = x2.copy()
+    x3[5, 0] = np.nan
+    st.x.from_numpy(x3)
+    with pytest.raises(SolverError):                              # the build reports it
+        grid.ensure(st.x)
+
+
 def test_a_solver_takes_one_snode_tree(ti_debug):
     # Taichi allows 512 SNode trees a runtime, and writing a field closes the tree being
     # filled: written one by one at construction, a solver's constants took ~26 trees and the
