@@ -108,8 +108,6 @@ class NeighbourGrid:
                                         self.overflow[None] = 1
                                     cnt += 1
             self.nbr_count[i] = ti.min(cnt, self.max_nbr)
-            self.x_built[i] = pos[i]
-            self.alive_built[i] = self.alive[i]
 
     @ti.kernel
     def _move_since_build(self, pos: ti.template()) -> ti.f64:
@@ -138,15 +136,23 @@ class NeighbourGrid:
         self.build(pos)
         return True
 
+    @ti.kernel
+    def _take_positions(self, pos: ti.template()):
+        for i in range(self.N):
+            self.x_built[i] = pos[i]
+            self.alive_built[i] = self.alive[i]
+
     def build(self, pos):
         """The lists at positions `pos` (the state's x or xs); SolverError on overflow or
-        an escaped particle."""
+        an escaped particle.  The positions are copied first and the lists built from the
+        copy, so the binning kernels are compiled once, whichever field `pos` is."""
         write_pending_values()
+        self._take_positions(pos)
         self.cell_start[0] = 0
-        self._bin_particles(pos)
+        self._bin_particles(self.x_built)
         self._prefix_sum()
         self._scatter_sorted()
-        self._fill_neighbours(pos)
+        self._fill_neighbours(self.x_built)
         self.built = True
         self.builds += 1
         if self.overflow[None]:
