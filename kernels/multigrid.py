@@ -50,8 +50,11 @@ class CellMultigrid:
 
     def __init__(self, state: ParticleState, ppe: PressurePoisson, grid: NeighbourGrid,
                  smoothing_weight: float = 0.9, correction: float = 1.5,
-                 coarse_cells: int = 64, parallel_cells: int = 16384):
+                 coarse_cells: int = 64, parallel_cells: int = 16384, lanes: int = 1):
         fp = state.fp
+        # the CG's lanes (right-hand sides solved side by side): every vector of the cycle
+        # holds one value a lane, the operators are shared
+        self.lanes = lanes
         self.N = n = state.N
         self.xs, self.unknown = state.xs, state.unknown
         self.diag, self.row_count = ppe.diag, ppe.row_count
@@ -68,16 +71,18 @@ class CellMultigrid:
         self.omega = scalar_field(fp, smoothing_weight)
         self.theta = scalar_field(fp, correction)
         self.agg = ti.field(ti.i32, shape=n)          # level-1 cell of an unknown, else -1
-        self.z_fine = ti.field(fp, shape=n)
-        self.az_fine = ti.field(fp, shape=n)
+        vec = lambda shape: ti.Vector.field(lanes, fp, shape=shape)  # noqa: E731
+        self.z_fine = vec(n)
+        self.az_fine = vec(n)
+        self.apply_r, self.apply_u = vec(n), vec(n)     # apply()'s copies of its vectors
         cells = [nx * ny for nx, ny in self.dims]
         self.A = [ti.field(fp, shape=(c, STENCIL_SIZE)) for c in cells]
-        self.r = [ti.field(fp, shape=c) for c in cells]
-        self.z = [ti.field(fp, shape=c) for c in cells]
-        self.t = [ti.field(fp, shape=c) for c in cells]
+        self.r = [vec(c) for c in cells]
+        self.z = [vec(c) for c in cells]
+        self.t = [vec(c) for c in cells]
         nc = self.n_coarse = cells[-1]
         self.chol = ti.field(fp, shape=(nc, nc))       # dense coarsest A, then its factor L
-        self.y = ti.field(fp, shape=nc)
+        self.y = vec(nc)
         self.dropped = ti.field(ti.i32, shape=())     # level-1 entries beyond the stencil
         self.never_done = ti.field(ti.i32, shape=())  # the `done` flag of a standalone apply
 
@@ -199,7 +204,7 @@ class CellMultigrid:
         nx, ny = ti.static(self.dims[lv])
         A = ti.static(self.A[lv])
         cx, cy = c % nx, c // nx
-        s = 0.0
+        s = ti.Vector.zero(self.fp, self.lanes)
         for k in ti.static(range(STENCIL_SIZE)):
             a = A[c, k]
             if a != 0.0:
@@ -217,7 +222,7 @@ class CellMultigrid:
         w = self.omega[None]
         for c in range(nx * ny):
             d = A[c, STENCIL_CENTRE]
-            zc = 0.0
+            zc = ti.Vector.zero(self.fp, self.lanes)
             if d > 0.0:
                 zc = w * r[c] / d
             z[c] = zc
@@ -240,11 +245,11 @@ class CellMultigrid:
                 z[c] += th * self.t[lv + 1][(cy // 2) * nxc + cx // 2]
         for c in range(nx * ny):
             d = A[c, STENCIL_CENTRE]
-            tc = 0.0
+            tc = ti.Vector.zero(self.fp, self.lanes)
             if d > 0.0:
                 tc = z[c] + w * (r[c] - self._cell_apply(lv, z, c)) / d
             t[c] = tc
-            r[c] = 0.0
+            r[c] = ti.Vector.zero(self.fp, self.lanes)
 
     @ti.func
     def _coarsest_solve(self):
@@ -255,7 +260,7 @@ class CellMultigrid:
             s = rc[j]
             for k in range(j):
                 s -= self.chol[j, k] * self.y[k]
-            yj = 0.0
+            yj = ti.Vector.zero(self.fp, self.lanes)
             if self.chol[j, j] > 0.0:
                 yj = s / self.chol[j, j]
             self.y[j] = yj
@@ -264,18 +269,18 @@ class CellMultigrid:
             s = self.y[j]
             for k in range(j + 1, nc):
                 s -= self.chol[k, j] * tc[k]
-            tj = 0.0
+            tj = ti.Vector.zero(self.fp, self.lanes)
             if self.chol[j, j] > 0.0:
                 tj = s / self.chol[j, j]
             tc[j] = tj
         for j in range(nc):
-            rc[j] = 0.0
+            rc[j] = ti.Vector.zero(self.fp, self.lanes)
 
     @ti.func
     def presmooth(self, i, ri):
         """The V-cycle's first Jacobi sweep from zero, z_i = omega r_i / d_i: called by the
         caller's own loop over the particles (where r_i is formed) before vcycle."""
-        zi = 0.0
+        zi = ti.Vector.zero(self.fp, self.lanes)
         if self.unknown[i] == 1 and self.diag[i] > 0.0:
             zi = self.omega[None] * ri / self.diag[i]
         self.z_fine[i] = zi
@@ -314,7 +319,7 @@ class CellMultigrid:
         t1 = ti.static(self.t[0])
         for i in range(self.N):
             if done[None] == 0:
-                ui = 0.0
+                ui = ti.Vector.zero(self.fp, self.lanes)
                 if self.unknown[i] == 1 and self.diag[i] > 0.0:
                     di = self.diag[i]
                     tc = t1[self.agg[i]]
@@ -327,7 +332,12 @@ class CellMultigrid:
 
     @ti.kernel
     def apply(self, rf: ti.template(), uf: ti.template()):
-        """uf = M rf (tests and diagnostics; CG inlines vcycle)."""
+        """uf = M rf for scalar fields rf, uf (tests and diagnostics; CG inlines vcycle):
+        rf in every lane, uf the first lane's result."""
         for i in range(self.N):
-            self.presmooth(i, rf[i])
-        self.vcycle(rf, uf, self.never_done)
+            ri = ti.Vector.zero(self.fp, self.lanes) + rf[i]
+            self.apply_r[i] = ri
+            self.presmooth(i, ri)
+        self.vcycle(self.apply_r, self.apply_u, self.never_done)
+        for i in range(self.N):
+            uf[i] = self.apply_u[i][0]

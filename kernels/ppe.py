@@ -73,7 +73,6 @@ class PressurePoisson:
         if self.split_error:
             self.rhs_err = ti.field(fp, shape=n)
             self.p_err = ti.field(fp, shape=n)       # also the warm start of the next error solve
-            self.p_div = ti.field(fp, shape=n)       # the velocity solve's p, kept during it
         self.overflow = ti.field(ti.i32, shape=())
         self.wall_flux = prm.wall_hydrostatic_flux
         self.surface_mirror = prm.free_surface_mirror
@@ -351,13 +350,12 @@ class PressurePoisson:
 
     @ti.func
     def row_apply(self, i, v: ti.template()):
-        """(A v)_i: one row of the PPE matrix, stored or matrix-free (the ppe_operator setting)."""
-        s = 0.0
+        """(A v)_i: one row of the PPE matrix, stored or matrix-free (the ppe_operator setting);
+        v a scalar field or a field of vectors (the CG's lanes), each lane a product."""
         if ti.static(self.matrix_free):
-            s = self.row_apply_free(i, v)
+            return self.row_apply_free(i, v)
         else:
-            s = self.row_apply_stored(i, v)
-        return s
+            return self.row_apply_stored(i, v)
 
     @ti.func
     def row_apply_stored(self, i, v: ti.template()):
@@ -406,38 +404,6 @@ class PressurePoisson:
                                 not (self.kind[m] == DUMMY and self.wall_of[m] == i):
                             s -= self.ppe_coef(m, d, r) * v[u]
         return s
-
-    @ti.kernel
-    def begin_error_solve(self):
-        """density_error_correction "position": keep the velocity solve's p, and put the error
-        solve's warm start and right-hand side where the linear solver reads them."""
-        for i in range(self.N):
-            self.p_div[i] = self.p[i]
-            self.p[i] = self.p_err[i]
-            b = self.rhs[i]
-            self.rhs[i] = self.rhs_err[i]
-            self.rhs_err[i] = b
-
-    @ti.kernel
-    def end_error_solve(self):
-        """The error solve's result to p_err (0 on particles without an unknown; a dummy takes
-        its wall particle's value, no hydrostatic increment: the error solve has no gravity),
-        the velocity solve's p and right-hand side back."""
-        for i in range(self.N):
-            e = self.p[i]
-            if self.unknown[i] == 0:
-                e = 0.0
-            self.p_err[i] = e
-            self.p[i] = self.p_div[i]
-            b = self.rhs[i]
-            self.rhs[i] = self.rhs_err[i]
-            self.rhs_err[i] = b
-        for i in range(self.N):
-            if self.kind[i] == DUMMY:
-                w = self.wall_of[i]
-                self.p_err[i] = 0.0
-                if self.unknown[w] == 1:
-                    self.p_err[i] = self.p_err[w]
 
     @ti.kernel
     def dummy_pressure(self, clip: ti.i32):

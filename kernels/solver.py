@@ -251,12 +251,11 @@ class ISPHSolver:
         """Step 5: CG on the PPE, warm-started; (iterations, relative residual, converged).
         With density_error_correction "position" also the error's solve (same matrix, its own
         warm start, tolerance error_cg_tol): the iterations are the sum."""
-        it, res, ok = self.linear_solver.solve(tol, max_iter)
-        if self.ppe.split_error:
-            err_tol = self.params.error_cg_tol or tol
-            self.ppe.begin_error_solve()
-            it2, res2, ok2 = self.linear_solver.solve(err_tol, max_iter, build=False)
-            self.ppe.end_error_solve()
+        err_tol = self.params.error_cg_tol or tol
+        lanes = self.linear_solver.solve(tol, max_iter, err_tol=err_tol)
+        it, res, ok = lanes[0]
+        if self.ppe.split_error:     # the error's solve ran beside it, as CG's second lane
+            it2, res2, ok2 = lanes[1]
             # the residual reported is the velocity solve's, or the error solve's measured
             # against its own tolerance (scaled to cg_tol), whichever is further from done
             it, res, ok = it + it2, max(res, res2 * tol / err_tol), ok and ok2
