@@ -133,17 +133,14 @@ def test_run_folder_files_share_one_mode(tmp_path):
     assert set(modes.values()) == {0o644}, modes
 
 
-def test_components_on_their_own(ti_debug):
-    # Law: the neighbour grid and the summation density, built without the solver, give a
-    # lattice interior particle the lattice density (eq. 14) and exactly the lattice's
-    # neighbours within r_list
-    from kernels.density import SummationDensity
+def _lattice_state(side, dx=0.01):
+    """A square lattice of side x side fluid particles in a 0.3 m box, loaded into a
+    ParticleState, with its neighbour grid (not built): (positions, prm, state, grid)."""
     from kernels.neighbours import NeighbourGrid
     from kernels.particles import FLUID, ParticleSet
     from kernels.solver import SolverParams
-    from kernels.state import ParticleState, lattice_density
-    dx = 0.01
-    k = np.arange(20)
+    from kernels.state import ParticleState
+    k = np.arange(side)
     x = np.column_stack([a.ravel() for a in np.meshgrid(k * dx, k * dx)]) + 0.05
     n = len(x)
     ps = ParticleSet(x=x, v=np.zeros_like(x), kind=np.full(n, FLUID), wall_of=np.full(n, -1),
@@ -151,7 +148,17 @@ def test_components_on_their_own(ti_debug):
     prm = SolverParams()
     st = ParticleState(ps, prm)
     st.load(ps)
-    grid = NeighbourGrid(st, ps.domain, prm.skin_over_dx, prm.max_neighbours)
+    return x, prm, st, NeighbourGrid(st, ps.domain, prm.skin_over_dx, prm.max_neighbours)
+
+
+def test_components_on_their_own(ti_debug):
+    # Law: the neighbour grid and the summation density, built without the solver, give a
+    # lattice interior particle the lattice density (eq. 14) and exactly the lattice's
+    # neighbours within r_list
+    from kernels.density import SummationDensity
+    from kernels.state import lattice_density
+    dx = 0.01
+    x, prm, st, grid = _lattice_state(20, dx)
     grid.build(st.x)
     dens = SummationDensity(st, grid)
     dens.compute(st.x, st.rho)
@@ -170,20 +177,10 @@ def test_neighbour_list_is_kept_while_it_covers(ti_debug):
     # again past skin/2, after a particle is removed, or at a NaN position.  Kept or built,
     # the pairs within 2h are exactly the ones a fresh build finds.
     from kernels.neighbours import NeighbourGrid
-    from kernels.particles import FLUID, ParticleSet
-    from kernels.solver import SolverParams
-    from kernels.state import ParticleState, SolverError
-    dx = 0.01
-    k = np.arange(16)
-    x0 = np.column_stack([a.ravel() for a in np.meshgrid(k * dx, k * dx)]) + 0.05
+    from kernels.state import SolverError
+    x0, prm, st, grid = _lattice_state(16)
     n = len(x0)
-    ps = ParticleSet(x=x0, v=np.zeros_like(x0), kind=np.full(n, FLUID), wall_of=np.full(n, -1),
-                     dx=dx, domain=(0.0, 0.3, 0.0, 0.3))
-    prm = SolverParams()
-    st = ParticleState(ps, prm)
-    st.load(ps)
-    grid = NeighbourGrid(st, ps.domain, prm.skin_over_dx, prm.max_neighbours)
-    fresh = NeighbourGrid(st, ps.domain, prm.skin_over_dx, prm.max_neighbours)
+    fresh = NeighbourGrid(st, grid.domain, prm.skin_over_dx, prm.max_neighbours)
     two_h = 2.0 * st.h_val
 
     def pairs_within_2h(g, x):
