@@ -286,14 +286,14 @@ class ConjugateGradient:
             out[3, l] = self.cg_bb[None][l]
         return out
 
-    def solve(self, tol: float, max_iter: int, build: bool = True, err_tol: float | None = None):
+    def solve(self, tol: float, max_iter: int, err_tol: float | None = None):
         """Conjugate gradients on A p = b (and A p_err = b_err to err_tol, default tol, with
         the position correction), warm-started from the current p (and p_err).  Returns a
         list with one (iterations, relative residual |r|/|b|, converged) per lane.  A launch
         and a read of a field each cost tens of microseconds here: the start is one kernel,
         each batch of iterations one kernel that returns the idle flag, the result one read."""
         mg = self.multigrid is not None
-        if mg and build:           # build False: the matrix is the last solve's
+        if mg:                     # the hierarchy of this step's matrix
             self.multigrid.build()
         tols = [tol, tol if err_tol is None else err_tol]
         idle = self._cg_begin(tols[0] ** 2, tols[1] ** 2, max_iter, mg)
