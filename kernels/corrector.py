@@ -28,6 +28,7 @@ class PressureCorrector:
         prm = params
         fp = state.fp
         self.N = state.N
+        self.order = state.order      # the particle loops' visiting order (state.loop_order)
         self.gradient = PRESSURE_GRADIENTS[prm.pressure_gradient]
         self.trapezoid = 1 if prm.position_update == "trapezoid" else 0
         # the particles' accelerations are read only by the extrapolated free-surface value
@@ -80,7 +81,8 @@ class PressureCorrector:
         The water below the surface is held by the projection; the surface takes its
         velocity, as grid methods extrapolate the velocity across the free surface."""
         h = self.h[None]
-        for i in range(self.N):
+        for iq in range(self.N):
+            i = self.order[iq]
             self.v_bulk[i] = self.v[i]
             if self.alive[i] == 1 and self.kind[i] == FLUID and self.free_surface[i] == 1:
                 sw = 0.0
@@ -95,7 +97,8 @@ class PressureCorrector:
                             su += w * self.v[j]
                 if sw > 0.0:
                     self.v_bulk[i] = su / sw
-        for i in range(self.N):
+        for iq in range(self.N):
+            i = self.order[iq]
             self.v[i] = self.v_bulk[i]
 
     @ti.func
@@ -170,7 +173,8 @@ class PressureCorrector:
         self.max_speed[None] = 0.0
         self.kinetic[None] = 0.0
         self.n_fluid_alive[None] = 0
-        for i in range(self.N):
+        for iq in range(self.N):
+            i = self.order[iq]
             if self.alive[i] == 1 and self.kind[i] == FLUID:
                 gp = ti.Vector([0.0, 0.0])
                 gq = ti.Vector([0.0, 0.0])
@@ -246,7 +250,8 @@ class PressureCorrector:
         self.max_speed[None] = 0.0
         self.kinetic[None] = 0.0
         self.n_fluid_alive[None] = 0
-        for i in range(self.N):
+        for iq in range(self.N):
+            i = self.order[iq]
             if self.alive[i] == 1 and self.kind[i] == FLUID:
                 sp = self.v[i].norm()
                 ti.atomic_max(self.max_speed[None], sp)

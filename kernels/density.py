@@ -17,6 +17,7 @@ class SummationDensity:
 
     def __init__(self, state: ParticleState, grid: NeighbourGrid):
         self.N = state.N
+        self.order = state.order      # the particle loops' visiting order (state.loop_order)
         self.h, self.mass = state.h, state.mass
         self.alive, self.kind = state.alive, state.kind
         self.nbr_count, self.nbr = grid.nbr_count, grid.nbr
@@ -25,7 +26,8 @@ class SummationDensity:
     def compute(self, pos: ti.template(), out: ti.template()):
         """rho_i = sum_j m_j W_ij (eq. 14), over the neighbour list, self included."""
         h = self.h[None]
-        for i in range(self.N):
+        for iq in range(self.N):
+            i = self.order[iq]
             if self.alive[i] == 1 and self.kind[i] != DUMMY:
                 s = w_cubic(0.0, h)
                 for k in range(self.nbr_count[i]):

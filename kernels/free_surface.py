@@ -32,6 +32,7 @@ class FreeSurface:
         prm = params
         fp = state.fp
         self.N = state.N
+        self.order = state.order      # the particle loops' visiting order (state.loop_order)
         self.h, self.mass, self.rho0 = state.h, state.mass, state.rho0
         self.xs, self.rho_star = state.xs, state.rho_star
         self.kind, self.alive = state.kind, state.alive
@@ -59,7 +60,8 @@ class FreeSurface:
         vol = self.mass[None] / rho0
         g = ti.Vector([0.0, -self.gravity[None]])
         delta = 0.5 * self.dx_f[None]
-        for i in range(self.N):
+        for iq in range(self.N):
+            i = self.order[iq]
             self.p_known[i] = 0.0
             if self.free_surface[i] == 1:
                 gc = ti.Vector([0.0, 0.0])
@@ -80,7 +82,8 @@ class FreeSurface:
         own density is not below beta rho0."""
         h = self.h[None]
         self.n_fs[None] = 0
-        for i in range(self.N):
+        for iq in range(self.N):
+            i = self.order[iq]
             self.unknown[i] = 0
             self.free_surface[i] = 0
             if self.alive[i] == 1 and self.kind[i] == FLUID:
@@ -100,7 +103,8 @@ class FreeSurface:
                     self.n_fs[None] += 1
                 else:
                     self.unknown[i] = 1
-        for i in range(self.N):
+        for iq in range(self.N):
+            i = self.order[iq]
             if self.kind[i] == WALL:
                 wet = 0
                 for k in range(self.nbr_count[i]):

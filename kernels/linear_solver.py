@@ -37,6 +37,7 @@ class ConjugateGradient:
                  batch: int = 8, grid: NeighbourGrid | None = None):
         fp = self.fp = state.fp
         n = self.N = state.N
+        self.order = state.order      # the particle loops' visiting order (state.loop_order)
         lanes = self.lanes = 2 if ppe.split_error else 1
         self.p, self.unknown, self.p_known = state.p, state.unknown, state.p_known
         self.kind, self.wall_of = state.kind, state.wall_of
@@ -71,7 +72,8 @@ class ConjugateGradient:
     def _matvec(self, src: ti.template(), dst: ti.template()) -> ti.f64:
         """dst = A src on unknown rows; returns src . dst."""
         acc = 0.0
-        for i in range(self.N):
+        for iq in range(self.N):
+            i = self.order[iq]
             if self.unknown[i] == 1:
                 s = self.row_apply(i, src)
                 dst[i] = s
@@ -97,17 +99,20 @@ class ConjugateGradient:
     def _prologue(self):
         """The warm start (p, p_err) on unknowns and the Dirichlet values on the knowns,
         |b|^2 into cg_bb, q = A x."""
-        for i in range(self.N):
+        for iq in range(self.N):
+            i = self.order[iq]
             if self.unknown[i] == 0:
                 self.cg_x[i] = self._lanes_of(self.p_known[i], self.p_known[i])
             else:
                 self.cg_x[i] = self._lanes_of(self.p[i], self.p_err[i])
         self.cg_bb[None] = ti.Vector.zero(ti.f64, self.lanes)
-        for i in range(self.N):
+        for iq in range(self.N):
+            i = self.order[iq]
             if self.unknown[i] == 1:
                 b = self._rhs(i)
                 self.cg_bb[None] += ti.cast(b * b, ti.f64)
-        for i in range(self.N):
+        for iq in range(self.N):
+            i = self.order[iq]
             q = ti.Vector.zero(self.fp, self.lanes)
             if self.unknown[i] == 1:
                 q = self.row_apply(i, self.cg_x)
@@ -119,7 +124,8 @@ class ConjugateGradient:
         self.cg_rr[None] = ti.Vector.zero(ti.f64, self.lanes)
         self.cg_dq[None] = ti.Vector.zero(ti.f64, self.lanes)
         self.cg_r2[None] = ti.Vector.zero(ti.f64, self.lanes)
-        for i in range(self.N):
+        for iq in range(self.N):
+            i = self.order[iq]
             if self.unknown[i] == 1:
                 w = self.row_apply(i, self.cg_u)
                 self.cg_q[i] = w
@@ -169,7 +175,8 @@ class ConjugateGradient:
         cg_idle (1: no lane iterates)."""
         self._prologue()
         self.cg_idle[None] = 0
-        for i in range(self.N):
+        for iq in range(self.N):
+            i = self.order[iq]
             ri = ti.Vector.zero(self.fp, self.lanes)
             mi = 1.0
             if self.unknown[i] == 1:
@@ -201,7 +208,8 @@ class ConjugateGradient:
         s = A p (cg_s), gamma = r.u (cg_rr), delta = w.u (cg_dq), |r|^2 (cg_r2, the
         stopping test), alpha, beta.  Returns cg_idle."""
         for _ in ti.static(range(n_iter)):
-            for i in range(self.N):
+            for iq in range(self.N):
+                i = self.order[iq]
                 if self.cg_idle[None] == 0 and self.unknown[i] == 1:
                     pi = self.cg_u[i] + self.cg_beta[None] * self.cg_d[i]
                     si = self.cg_q[i] + self.cg_beta[None] * self.cg_s[i]
@@ -221,7 +229,8 @@ class ConjugateGradient:
                 self.cg_rr[None] = ti.Vector.zero(ti.f64, self.lanes)
                 self.cg_dq[None] = ti.Vector.zero(ti.f64, self.lanes)
                 self.cg_r2[None] = ti.Vector.zero(ti.f64, self.lanes)
-            for i in range(self.N):
+            for iq in range(self.N):
+                i = self.order[iq]
                 if self.cg_idle[None] == 0 and self.unknown[i] == 1:
                     w = self.row_apply(i, self.cg_u)
                     self.cg_q[i] = w
@@ -256,7 +265,8 @@ class ConjugateGradient:
         lanes p_err (0 on particles without an unknown; a dummy takes its wall particle's
         value, no hydrostatic increment: the error solve has no gravity).  A lane without a
         right-hand side gives 0 on its unknowns."""
-        for i in range(self.N):
+        for iq in range(self.N):
+            i = self.order[iq]
             x = self.cg_x[i]
             if self.unknown[i] == 1 and self.cg_done[None][0] == 3:
                 x[0] = 0.0
@@ -267,7 +277,8 @@ class ConjugateGradient:
                     e = 0.0
                 self.p_err[i] = e
         if ti.static(self.lanes == 2):
-            for i in range(self.N):
+            for iq in range(self.N):
+                i = self.order[iq]
                 if self.kind[i] == DUMMY:
                     w = self.wall_of[i]
                     e = 0.0

@@ -56,6 +56,7 @@ class CellMultigrid:
         # holds one value a lane, the operators are shared
         self.lanes = lanes
         self.N = n = state.N
+        self.order = state.order      # the particle loops' visiting order (state.loop_order)
         self.xs, self.unknown = state.xs, state.unknown
         self.diag, self.row_count = ppe.diag, ppe.row_count
         self.row_col, self.row_coef = ppe.row_col, ppe.row_coef
@@ -100,7 +101,8 @@ class CellMultigrid:
         nx0, ny0 = ti.static(self.dims[0])
         A1 = ti.static(self.A[0])
         self.dropped[None] = 0
-        for i in range(self.N):
+        for iq in range(self.N):
+            i = self.order[iq]
             a = -1
             if self.unknown[i] == 1:
                 a = self.pcell[i]
@@ -110,7 +112,8 @@ class CellMultigrid:
         # and was 2x slower at 28k particles)
         for c, k in A1:
             A1[c, k] = 0.0
-        for i in range(self.N):
+        for iq in range(self.N):
+            i = self.order[iq]
             if self.unknown[i] == 1:
                 ci = self.agg[i]
                 ix, iy = ci % nx0, ci // nx0
@@ -297,7 +300,8 @@ class CellMultigrid:
         - pass 2: z + theta P t_1 and the Jacobi sweep on it, with A P t_1 formed from the
           neighbours' cells, into uf."""
         w, th = self.omega[None], self.theta[None]
-        for i in range(self.N):
+        for iq in range(self.N):
+            i = self.order[iq]
             if done[None] == 0 and self.unknown[i] == 1:
                 az = self.row_apply(i, self.z_fine)
                 self.az_fine[i] = az
@@ -317,7 +321,8 @@ class CellMultigrid:
             if done[None] == 0:
                 self._up(lv)
         t1 = ti.static(self.t[0])
-        for i in range(self.N):
+        for iq in range(self.N):
+            i = self.order[iq]
             if done[None] == 0:
                 ui = ti.Vector.zero(self.fp, self.lanes)
                 if self.unknown[i] == 1 and self.diag[i] > 0.0:
@@ -334,10 +339,12 @@ class CellMultigrid:
     def apply(self, rf: ti.template(), uf: ti.template()):
         """uf = M rf for scalar fields rf, uf (tests and diagnostics; CG inlines vcycle):
         rf in every lane, uf the first lane's result."""
-        for i in range(self.N):
+        for iq in range(self.N):
+            i = self.order[iq]
             ri = ti.Vector.zero(self.fp, self.lanes) + rf[i]
             self.apply_r[i] = ri
             self.presmooth(i, ri)
         self.vcycle(self.apply_r, self.apply_u, self.never_done)
-        for i in range(self.N):
+        for iq in range(self.N):
+            i = self.order[iq]
             uf[i] = self.apply_u[i][0]

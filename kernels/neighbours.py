@@ -23,6 +23,7 @@ class NeighbourGrid:
     def __init__(self, state: ParticleState, domain, skin_over_dx: float, max_neighbours: int):
         fp = state.fp
         self.N = n = state.N
+        self.order = state.order      # the particle loops' visiting order (state.loop_order)
         self.alive = state.alive
         self.domain = domain
         self.r_list = 2.0 * state.h_val + skin_over_dx * state.dx
@@ -62,7 +63,8 @@ class NeighbourGrid:
     def _bin_particles(self, pos: ti.template()):
         for c in range(self.ncell):
             self.cell_count[c] = 0
-        for i in range(self.N):
+        for iq in range(self.N):
+            i = self.order[iq]
             self.pcell[i] = -1
             if self.alive[i] == 1:
                 cx, cy = self.cell_of(pos[i])
@@ -81,7 +83,8 @@ class NeighbourGrid:
 
     @ti.kernel
     def _scatter_sorted(self):
-        for i in range(self.N):
+        for iq in range(self.N):
+            i = self.order[iq]
             c = self.pcell[i]
             if c >= 0:
                 self.sorted_idx[self.cell_start[c] + self.rank[i]] = i
@@ -89,7 +92,8 @@ class NeighbourGrid:
     @ti.kernel
     def _fill_neighbours(self, pos: ti.template()):
         """Neighbours within 2h + skin of every particle."""
-        for i in range(self.N):
+        for iq in range(self.N):
+            i = self.order[iq]
             cnt = 0
             if self.alive[i] == 1 and self.pcell[i] >= 0:
                 cx, cy = self.cell_of(pos[i])
@@ -114,7 +118,8 @@ class NeighbourGrid:
         """The largest distance an alive particle has moved since the last build; infinity
         where one was added or removed since (or a position is NaN)."""
         d = 0.0
-        for i in range(self.N):
+        for iq in range(self.N):
+            i = self.order[iq]
             if self.alive[i] != self.alive_built[i]:
                 ti.atomic_max(d, ti.math.inf)
             elif self.alive[i] == 1:
@@ -138,7 +143,8 @@ class NeighbourGrid:
 
     @ti.kernel
     def _take_positions(self, pos: ti.template()):
-        for i in range(self.N):
+        for iq in range(self.N):
+            i = self.order[iq]
             self.x_built[i] = pos[i]
             self.alive_built[i] = self.alive[i]
 

@@ -11,6 +11,7 @@ from .state import ParticleState, scalar_field
 class OpenEnd:
     def __init__(self, state: ParticleState, outlet_x: float):
         self.N = state.N
+        self.order = state.order      # the particle loops' visiting order (state.loop_order)
         self.x, self.v, self.p = state.x, state.v, state.p
         self.kind, self.alive = state.kind, state.alive
         self.outlet = scalar_field(state.fp, outlet_x)
@@ -20,7 +21,8 @@ class OpenEnd:
         """Fluid past the outlet leaves for good (no neighbours, no unknown); returns how
         many left this step."""
         nrem = 0
-        for i in range(self.N):
+        for iq in range(self.N):
+            i = self.order[iq]
             if self.alive[i] == 1 and self.kind[i] == FLUID and self.x[i][0] > self.outlet[None]:
                 self.alive[i] = 0
                 self.v[i] = ti.Vector([0.0, 0.0])

@@ -38,6 +38,7 @@ class PressurePoisson:
         prm = params
         fp = state.fp
         n = self.N = state.N
+        self.order = state.order      # the particle loops' visiting order (state.loop_order)
         self.h, self.mass, self.rho0, self.eta2 = state.h, state.mass, state.rho0, state.eta2
         self.x, self.xs = state.x, state.xs
         self.rho, self.rho_star, self.p = state.rho, state.rho_star, state.p
@@ -94,7 +95,8 @@ class PressurePoisson:
     def index_dummies(self) -> ti.i32:
         """wall_dummies[w, :] = the dummies d with wall_of[d] = w; returns 1 on overflow."""
         over = 0
-        for i in range(self.N):
+        for iq in range(self.N):
+            i = self.order[iq]
             self.wall_dummy_count[i] = 0
         for d in range(self.N):
             if self.kind[d] == DUMMY:
@@ -149,9 +151,11 @@ class PressurePoisson:
         its wall particle's row: the wall row's source gains the dummy's compression
         rho*_d - rho_t,d = sum_fluid m (W(r*_i - r_d) - W(r_i - r_d)) (walls do not move)."""
         h, m = self.h[None], self.mass[None]
-        for i in range(self.N):
+        for iq in range(self.N):
+            i = self.order[iq]
             self.dummy_compression[i] = 0.0
-        for i in range(self.N):
+        for iq in range(self.N):
+            i = self.order[iq]
             if self.alive[i] == 1 and self.kind[i] == FLUID:
                 for k in range(self.nbr_count[i]):
                     j = self.nbr[i, k]
@@ -184,13 +188,15 @@ class PressurePoisson:
         unknown moves to the right-hand side with its Dirichlet value (with `dirichlet`)."""
         h, rho0 = self.h[None], self.rho0[None]
         vol = self.mass[None] / rho0
-        for i in range(self.N):
+        for iq in range(self.N):
+            i = self.order[iq]
             self.row_count[i] = 0
             self.diag[i] = 0.0
             self.rhs[i] = 0.0
             if ti.static(self.split_error):
                 self.rhs_err[i] = 0.0
-        for i in range(self.N):
+        for iq in range(self.N):
+            i = self.order[iq]
             if self.unknown[i] == 1:
                 diag = 0.0
                 rhs = 0.0
@@ -315,7 +321,8 @@ class PressurePoisson:
         For an edge (i, d), row w = w(d) gets A (p_w + c_d - P_i), where P_i is p_i for an
         unknown, 0 for a Dirichlet particle, p_w(i) + c_i for a dummy of a wet wall."""
         h = self.h[None]
-        for i in range(self.N):
+        for iq in range(self.N):
+            i = self.order[iq]
             if self.alive[i] == 1:
                 for k in range(self.nbr_count[i]):
                     j = self.nbr[i, k]
@@ -345,7 +352,8 @@ class PressurePoisson:
                                     self.row_coef[w, s] = a
                                 else:
                                     self.overflow[None] = 1
-        for i in range(self.N):
+        for iq in range(self.N):
+            i = self.order[iq]
             self.row_count[i] = ti.min(self.row_count[i], self.max_row)
 
     @ti.func
@@ -409,10 +417,12 @@ class PressurePoisson:
     def dummy_pressure(self, clip: ti.i32):
         """After the solve: p < 0 set to 0 where asked (negative_pressure "clip"); each
         dummy takes p_w + c_d from its wall particle (0 for a dry wall)."""
-        for i in range(self.N):
+        for iq in range(self.N):
+            i = self.order[iq]
             if clip == 1 and self.p[i] < 0.0:
                 self.p[i] = 0.0
-        for i in range(self.N):
+        for iq in range(self.N):
+            i = self.order[iq]
             if self.kind[i] == DUMMY:
                 w = self.wall_of[i]
                 self.p[i] = 0.0

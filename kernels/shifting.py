@@ -17,6 +17,7 @@ class ParticleShifting:
     def __init__(self, state: ParticleState, grid: NeighbourGrid, coefficient: float):
         fp = state.fp
         self.N = state.N
+        self.order = state.order      # the particle loops' visiting order (state.loop_order)
         self.h, self.mass, self.rho0, self.dx_f = state.h, state.mass, state.rho0, state.dx_f
         self.x, self.v = state.x, state.v
         self.kind, self.alive, self.free_surface = state.kind, state.alive, state.free_surface
@@ -33,7 +34,8 @@ class ParticleShifting:
         surface is not smeared outwards.  Positions only: velocities stay."""
         h = self.h[None]
         vol = self.mass[None] / self.rho0[None]
-        for i in range(self.N):
+        for iq in range(self.N):
+            i = self.order[iq]
             self.shift[i] = ti.Vector([0.0, 0.0])
             if self.alive[i] == 1 and self.kind[i] == FLUID:
                 gc = ti.Vector([0.0, 0.0])
@@ -54,5 +56,6 @@ class ParticleShifting:
                 if dr.norm() > lim:
                     dr *= lim / dr.norm()
                 self.shift[i] = dr
-        for i in range(self.N):
+        for iq in range(self.N):
+            i = self.order[iq]
             self.x[i] += self.shift[i]

@@ -49,6 +49,34 @@ def forget_pending_values():
     _PENDING_VALUES.clear()
 
 
+def loop_order(n: int, threads: int, block: int = 64) -> np.ndarray:
+    """The order in which a particle loop visits the particles: loop slot q handles particle
+    order[q].  Taichi's CPU backend splits a parallel range-for into one contiguous share a
+    thread (measured on 1.7.4: a loop whose first half holds all the work runs no faster on
+    2 threads than on 1, whatever block_dim), and a particle set is laid out fluid first,
+    walls and dummies after, in the scene's order: on the hump one thread held nearly all
+    the fluid, and once the front had left through the open end all of it (every kernel as
+    slow on 2 threads as on 1).  Dealing blocks of `block` consecutive particles to the
+    threads in turn (block b to share b mod threads) gives every share a sample of the whole
+    set at every moment, and keeps each block's memory contiguous (no two threads writing
+    one cache line).  threads = 1 (or a GPU) gives the identity: the arithmetic is that of
+    the loop in index order."""
+    if threads <= 1 or n <= block:
+        return np.arange(n, dtype=np.int32)
+    nb = -(-n // block)
+    blocks = [b for t in range(threads) for b in range(t, nb, threads)]
+    return np.concatenate([np.arange(b * block, min(n, (b + 1) * block))
+                           for b in blocks]).astype(np.int32)
+
+
+def parallel_threads() -> int:
+    """Threads a parallel loop of the running Taichi is split over (1 off the CPU)."""
+    cfg = ti.lang.impl.current_cfg()
+    if cfg.arch != ti.x64 and cfg.arch != ti.arm64:
+        return 1
+    return max(1, int(cfg.cpu_max_num_threads))
+
+
 def lattice_density(rho0, dx, h):
     """Summation density m sum_j W_ij of a particle inside a square lattice of spacing dx:
     the density the kernel assigns to water at rest (999.76 kg/m^3 at h = 1.2 dx, not rho0)."""
@@ -91,6 +119,9 @@ class ParticleState:
         self.unknown = ti.field(ti.i32, shape=n)   # carries a PPE unknown
         self.p_known = sca()     # the pressure of a particle without an unknown (Dirichlet)
         self.acc = vec()         # each fluid particle's acceleration over the last step
+        # the particle loops visit particle order[q] at slot q (loop_order: the threads'
+        # shares balanced); every kernel's `for q in range(N): i = order[q]`
+        self.order = ti.field(ti.i32, shape=n)
 
     def load(self, ps: ParticleSet):
         """Copy a particle set into the fields (also used to restart)."""
@@ -115,6 +146,7 @@ class ParticleState:
         self.unknown.fill(0)
         self.p_known.fill(0.0)
         self.acc.fill(0.0)
+        self.order.from_numpy(loop_order(ps.n, parallel_threads()))
 
     @ti.func
     def rho_of(self, j, rho_field: ti.template()):

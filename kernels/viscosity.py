@@ -53,6 +53,7 @@ class ViscousPredictor:
         prm = params
         fp = state.fp
         n = self.N = state.N
+        self.order = state.order      # the particle loops' visiting order (state.loop_order)
         self.turbulent = 1 if prm.turbulence == "smagorinsky" else 0
         self.log_wall = 1 if prm.wall_shear == "log_law" else 0
         self.h, self.mass, self.eta2 = state.h, state.mass, state.eta2
@@ -97,7 +98,8 @@ class ViscousPredictor:
         with a missing half of its support sees a smaller gradient (no spurious eddy
         viscosity from truncation)."""
         h, m, l2, nu = self.h[None], self.mass[None], self.smag_l2[None], self.nu[None]
-        for i in range(self.N):
+        for iq in range(self.N):
+            i = self.order[iq]
             self.nu_eff[i] = nu
             if self.alive[i] == 1 and self.kind[i] == FLUID:
                 gu = ti.Matrix([[0.0, 0.0], [0.0, 0.0]])      # gu[a, b] = d u_a / d x_b
@@ -151,9 +153,17 @@ class ViscousPredictor:
                     if ks > 0.0:
                         us = kappa * ut / ti.max(ti.log(30.0 * y / ks), 1.0)
                     else:
-                        us = 0.05 * ut
-                        for _ in range(30):               # fixed point, converges fast
-                            us = kappa * ut / ti.log(ti.max(E * y * us / nu, 2.72))
+                        # Newton on F(u) = u ln(E y u / nu) - kappa u_t: u <- (u + kappa
+                        # u_t) / (ln(E y u / nu) + 1); F is convex and increasing, so the
+                        # iterates fall monotonically onto the root after the first; 3-5
+                        # iterations to 1e-14 where the fixed point took 30 (the log is the
+                        # predictor's costliest term where a thin sheet covers the bed)
+                        for _ in range(30):
+                            un = (us + kappa * ut) / (ti.log(ti.max(E * y * us / nu, 2.72)) + 1.0)
+                            if ti.abs(un - us) <= 1e-14 * un:
+                                us = un
+                                break
+                            us = un
                 nu_w = ti.max(nu_i, us * us / (ut * kw))
                 ti.atomic_max(self.max_nu_wall[None], nu_w)
         return nu_w, nrm
@@ -168,7 +178,8 @@ class ViscousPredictor:
         the velocity along the wall (the normal part keeps nu_i)."""
         h, m, nu, eta2 = self.h[None], self.mass[None], self.nu[None], self.eta2[None]
         g = ti.Vector([0.0, -self.gravity[None]])
-        for i in range(self.N):
+        for iq in range(self.N):
+            i = self.order[iq]
             if self.alive[i] == 1 and self.kind[i] == FLUID:
                 # the wall function's pair viscosity and wall normal first (in the same
                 # particle loop: the neighbours it reads are the viscous sum's)

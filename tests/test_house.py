@@ -233,3 +233,29 @@ def test_a_solver_takes_one_snode_tree(ti_debug):
     assert trees() - before == 1
     assert sol.linear_solver.multigrid.omega[None] == 0.9       # the deferred values arrived
     assert sol.grid.cell_size[None] == sol.grid.r_list
+
+
+@pytest.mark.parametrize("threads", [1, 2, 3, 16])
+def test_loop_order_balances_the_threads_shares(threads):
+    # Taichi's CPU backend gives each thread one contiguous share of a parallel loop;
+    # loop_order must be a permutation (every particle visited once), the identity on one
+    # thread, and give every share about its part of any contiguous run of busy particles
+    # (the fluid first, and on the open-end hump only the fluid behind the front alive)
+    from kernels.state import loop_order
+    n = 7962
+    order = loop_order(n, threads)
+    assert order.dtype == np.int32
+    assert np.array_equal(np.sort(order), np.arange(n))
+    if threads == 1:
+        assert np.array_equal(order, np.arange(n))
+        return
+    share = -(-n // threads)
+    for busy in (np.arange(n) < 3600, np.arange(n) >= 5976, (np.arange(n) > 2000) & (np.arange(n) < 5000)):
+        per_share = [busy[order[t * share:(t + 1) * share]].sum() for t in range(threads)]
+        assert max(per_share) - min(per_share) <= 64 + busy.sum() * 0.02, per_share
+    # blocks of 64 consecutive particles are visited in consecutive slots (one thread
+    # writes a cache line)
+    slot = np.argsort(order)
+    for b in range(0, n, 64):
+        block = np.arange(b, min(n, b + 64))
+        assert np.array_equal(order[slot[b]:slot[b] + len(block)], block)

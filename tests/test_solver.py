@@ -414,6 +414,11 @@ def test_log_law_wall_shear(ti_debug, ks):
             us = kappa * U / np.log(E * y * us / nu)
     expect = 1000.0 * us ** 2
     assert 0.85 * expect < tau < 1.02 * expect, (tau, expect)
+    # the first row's u* is the law's root to round-off (the largest pair viscosity
+    # nu_wall = u*^2 / (U K) is the first row's: the smallest y)
+    nu_wall = us ** 2 / (U * solver.predictor.wall_k_val)
+    assert abs(solver.predictor.last_nu_wall / nu_wall - 1.0) < 1e-12, (
+        solver.predictor.last_nu_wall, nu_wall)
     # the laminar no-slip shear is 2-3 orders of magnitude smaller
     tau_lam, _, _ = _stream_over_bed(ti_debug, dict(nu=nu), U=U)
     assert tau_lam < 0.05 * tau
