@@ -27,10 +27,21 @@ def matter_fraction(x_g, ys, pts, dx, h):
 
 def surface_elevation(x_g, state, dx, h, bed=0.0, y_top=None):
     """Free-surface elevation [m, above y = 0] at x = x_g; `bed` is the bed elevation there."""
+    return surface_elevations([x_g], state, dx, h, [bed], y_top)[0]
+
+
+def surface_elevations(x_gs, state, dx, h, beds, y_top=None):
+    """surface_elevation at each x_g of x_gs (bed elevations `beds`): the alive particles and
+    the fluid among them are picked once for all the gauges (the picking over every particle
+    was most of a gauge's cost)."""
     alive = state["alive"] == 1
     pts = state["x"][alive]
-    fluid = state["kind"][alive] == FLUID
-    fl = pts[fluid]
+    fl = pts[state["kind"][alive] == FLUID]
+    return [_elevation(float(x_g), pts, fl, dx, h, float(bed), y_top)
+            for x_g, bed in zip(x_gs, beds)]
+
+
+def _elevation(x_g, pts, fl, dx, h, bed, y_top):
     col = fl[np.abs(fl[:, 0] - x_g) < 2 * h]
     if len(col) == 0:
         return float(bed)
@@ -51,4 +62,4 @@ def surface_elevation(x_g, state, dx, h, bed=0.0, y_top=None):
 
 def profile(xs, state, dx, h, bed_fn):
     """Free-surface elevation at each x of xs."""
-    return np.array([surface_elevation(x, state, dx, h, bed=float(bed_fn(x))) for x in xs])
+    return np.array(surface_elevations(xs, state, dx, h, [float(bed_fn(x)) for x in xs]))

@@ -13,7 +13,7 @@ import time
 
 import numpy as np
 
-from app.gauges import surface_elevation
+from app.gauges import surface_elevations
 from app.pressure_field import probe_pressures, run_quality
 from app.report_context import ReportContext
 from app.output import CsvStream, read_csv, snapshot_arrays, write_json, write_npz, write_yaml
@@ -370,10 +370,10 @@ class SceneRun:
 
     def write_gauges(self, sim):
         st, s = self.current_state(), self.s
-        row = {"t": self.solver.t}
-        for name, xg in self.gauges.items():
-            row[name] = surface_elevation(xg, st, s["dx"], self.h,
-                                          bed=float(self.scene.bed_elevation(s, xg)))
+        xs = list(self.gauges.values())
+        levels = surface_elevations(xs, st, s["dx"], self.h,
+                                    [float(self.scene.bed_elevation(s, xg)) for xg in xs])
+        row = {"t": self.solver.t, **dict(zip(self.gauges, levels))}
         self.stream("gauges", "gauges.csv", ["t"] + list(self.gauges)).write(row)
 
     def write_probes(self, sim):
@@ -392,9 +392,9 @@ class SceneRun:
         while self.profile_k < len(self.ptimes) and solver.t + 1e-12 >= self.ptimes[self.profile_k]:
             self.profile_k += 1
             st = self.current_state()
-            for xp in self.pxs:
-                hh = surface_elevation(xp, st, s["dx"], self.h,
-                                       bed=float(self.scene.bed_elevation(s, xp)))
+            levels = surface_elevations(self.pxs, st, s["dx"], self.h,
+                                        [float(self.scene.bed_elevation(s, xp)) for xp in self.pxs])
+            for xp, hh in zip(self.pxs, levels):
                 row = self.scene.profile_row(s, solver.t, float(xp), hh)
                 self.stream("profiles", "profiles.csv", list(row)).write(row)
             self.streams["profiles"].flush()
