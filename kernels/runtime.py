@@ -27,3 +27,11 @@ def init_taichi(arch: str = "cpu", precision: str = "f64", debug: bool = False,
     ti.init(**kw)
     _current = key
     return arch
+
+
+def parallel_threads() -> int:
+    """Threads a parallel loop of the running Taichi is split over (1 off the CPU)."""
+    cfg = ti.lang.impl.current_cfg()
+    if cfg.arch != ti.x64 and cfg.arch != ti.arm64:
+        return 1
+    return max(1, int(cfg.cpu_max_num_threads))

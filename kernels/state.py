@@ -11,6 +11,7 @@ import numpy as np
 import taichi as ti
 
 from .particles import DUMMY, FLUID, ParticleSet
+from .runtime import parallel_threads
 from .sph_kernel import w_numpy
 
 
@@ -69,14 +70,6 @@ def loop_order(n: int, threads: int, block: int = 64) -> np.ndarray:
                            for b in blocks]).astype(np.int32)
 
 
-def parallel_threads() -> int:
-    """Threads a parallel loop of the running Taichi is split over (1 off the CPU)."""
-    cfg = ti.lang.impl.current_cfg()
-    if cfg.arch != ti.x64 and cfg.arch != ti.arm64:
-        return 1
-    return max(1, int(cfg.cpu_max_num_threads))
-
-
 def lattice_density(rho0, dx, h):
     """Summation density m sum_j W_ij of a particle inside a square lattice of spacing dx:
     the density the kernel assigns to water at rest (999.76 kg/m^3 at h = 1.2 dx, not rho0)."""
@@ -120,7 +113,7 @@ class ParticleState:
         self.p_known = sca()     # the pressure of a particle without an unknown (Dirichlet)
         self.acc = vec()         # each fluid particle's acceleration over the last step
         # the particle loops visit particle order[q] at slot q (loop_order: the threads'
-        # shares balanced); every kernel's `for q in range(N): i = order[q]`
+        # shares balanced); every kernel's `for iq in range(N): i = order[iq]`
         self.order = ti.field(ti.i32, shape=n)
 
     def load(self, ps: ParticleSet):

@@ -160,10 +160,10 @@ class ViscousPredictor:
                         # predictor's costliest term where a thin sheet covers the bed)
                         for _ in range(30):
                             un = (us + kappa * ut) / (ti.log(ti.max(E * y * us / nu, 2.72)) + 1.0)
-                            if ti.abs(un - us) <= 1e-14 * un:
-                                us = un
-                                break
+                            step = ti.abs(un - us)
                             us = un
+                            if step <= 1e-14 * un:
+                                break
                 nu_w = ti.max(nu_i, us * us / (ut * kw))
                 ti.atomic_max(self.max_nu_wall[None], nu_w)
         return nu_w, nrm
