@@ -24,6 +24,12 @@ predicted paths r + s u* dt, 0 <= s <= 1, comes within fluid_contact l0:
     r*_i <- r_i + u*_i dt               (eq. 12 with the corrected u*)
 evaluated from the predictor's u* for every pair at once (a Jacobi sweep: where one
 particle meets several, their corrections add).
+
+`pairs` says which pairs: "all"; "surface", a pair of which at least one was free surface at
+the last step's classification (p = 0 imposed: nothing in the projection keeps it apart from
+its neighbour); "surface_both", both were.  In the water below the surface the PPE holds the
+particles apart itself, and an inelastic contact there takes energy where opposing flows
+meet (the sill's reflected bore at G4: docs/pressure_field.md, "Spray that collides").
 """
 
 import taichi as ti
@@ -38,12 +44,21 @@ class FluidContact:
     """The inelastic fluid-fluid collision of closing pairs whose closest approach within the
     step comes nearer than `fluid_contact` l0 (applied to u* and r* after the predictor)."""
 
-    def __init__(self, state: ParticleState, grid: NeighbourGrid, fluid_contact: float):
+    PAIRS = {"all": 0, "surface": 1, "surface_both": 2}
+
+    def __init__(self, state: ParticleState, grid: NeighbourGrid, fluid_contact: float,
+                 pairs: str = "all"):
+        if pairs not in self.PAIRS:
+            raise ValueError(f"fluid_contact_pairs must be one of {sorted(self.PAIRS)}, "
+                             f"got {pairs!r}")
         fp = state.fp
         self.N = state.N
         self.order = state.order
         self.x, self.xs, self.vs = state.x, state.xs, state.vs
         self.kind, self.alive = state.kind, state.alive
+        self.free_surface = state.free_surface
+        self.pairs = ti.field(ti.i32, shape=())
+        self.pairs[None] = self.PAIRS[pairs]
         self.nbr_count, self.nbr = grid.nbr_count, grid.nbr
         self.distance = scalar_field(fp, fluid_contact * state.dx)
         self.dv = ti.Vector.field(2, fp, shape=state.N)
@@ -52,13 +67,17 @@ class FluidContact:
     @ti.kernel
     def apply(self, dt: ti.f64):
         d = self.distance[None]
+        pairs = self.pairs[None]
         for iq in range(self.N):
             i = self.order[iq]
             dv = ti.Vector([0.0, 0.0])
             if self.alive[i] == 1 and self.kind[i] == FLUID:
                 for k in range(self.nbr_count[i]):
                     j = self.nbr[i, k]
-                    if self.kind[j] == FLUID and self.alive[j] == 1:
+                    n_surface = self.free_surface[i] + self.free_surface[j]
+                    scoped = pairs == 0 or (pairs == 1 and n_surface >= 1) or \
+                        (pairs == 2 and n_surface == 2)
+                    if self.kind[j] == FLUID and self.alive[j] == 1 and scoped:
                         rij = self.x[i] - self.x[j]
                         vij = self.vs[i] - self.vs[j]
                         closing = rij.dot(vij)

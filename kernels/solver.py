@@ -93,6 +93,9 @@ class SolverParams:
     # in l0: a fluid pair the predictor would bring nearer than this loses its closing
     # velocity (kernels/contact.py; 0: off)
     fluid_contact: float = 0.0
+    # which closing pairs the fluid contact acts on: "all", "surface" (at least one of the two
+    # was free surface at the last classification) or "surface_both" (both were)
+    fluid_contact_pairs: str = "all"
     # density_error_correction "position": the most the error's displacement moves a particle
     # in one step, in l0 (0: no limit). 0.1 l0 corrects a 20 % density error in one step; a
     # healthy flow needs under 0.05 (docs/pressure_field.md, "The position correction's limit")
@@ -160,7 +163,7 @@ class ISPHSolver:
         self.r_list = self.grid.r_list
         self.density = SummationDensity(st, self.grid)
         self.predictor = ViscousPredictor(st, self.grid, prm)
-        self.fluid_contact = FluidContact(st, self.grid, prm.fluid_contact) \
+        self.fluid_contact = FluidContact(st, self.grid, prm.fluid_contact, prm.fluid_contact_pairs) \
             if prm.fluid_contact > 0 else None
         self.surface = FreeSurface(st, self.grid, prm)
         self.ppe = PressurePoisson(st, self.grid, prm)
@@ -170,7 +173,7 @@ class ISPHSolver:
         self.shifting = ParticleShifting(st, self.grid, prm.shifting) if prm.shifting > 0 else None
         self.open_end = OpenEnd(st, ps.outlet_x) if ps.outlet_x is not None else None
         # what a step carries to the next, per particle (everything else is computed afresh)
-        carried = [st.x, st.v, st.p, st.alive, st.acc] + \
+        carried = [st.x, st.v, st.p, st.alive, st.acc, st.free_surface] + \
             ([self.ppe.p_err] if self.ppe.split_error else [])
         self.cell_order = FluidCellOrder(ps.kind, (ps.domain[0], ps.domain[2]), self.r_list,
                                          prm.particle_sort_interval, carried,
@@ -220,6 +223,9 @@ class ISPHSolver:
                     last_sort_step=np.int64(self.cell_order.last_sort_step),
                     last_nu_t=np.float64(self.predictor.last_nu_t),
                     last_nu_wall=np.float64(self.predictor.last_nu_wall),
+                    # the last classification (the fluid contact's pairs read it before
+                    # the step classifies again)
+                    free_surface=self.free_surface.to_numpy(),
                     **({"p_err": self.ppe.p_err.to_numpy()} if self.ppe.split_error else {}),
                     # where the neighbour list was built (restore builds it there again, so
                     # the sums run in the same order as in the run that was not stopped)
@@ -245,6 +251,8 @@ class ISPHSolver:
         else:
             self.grid.built = False
         self.alive.from_numpy(np.asarray(ck["alive"]).astype(np.int32))
+        if "free_surface" in ck:     # older checkpoints: none (the first step's contact sees none)
+            self.free_surface.from_numpy(np.asarray(ck["free_surface"]).astype(np.int32))
         self.t = float(ck["t"])
         self.step_count = int(ck["step_count"])
         self.last_accel = float(ck["last_accel"])

@@ -194,6 +194,10 @@ ENGINE_SETTINGS = {
                           "predictor would bring nearer lose their closing velocity (an "
                           "inelastic collision, momentum kept; kernels/contact.py); 0 disables",
                           min=0.0, max=1.0),
+    "fluid_contact_pairs": Spec("str", "the pairs the fluid contact acts on: all, surface (at "
+                                "least one of the two free surface at the last step's "
+                                "classification) or surface_both (both)",
+                                choices=["all", "surface", "surface_both"]),
     "position_correction_limit": Spec("float", "density_error_correction position: the "
                                       "largest displacement the error's solve gives a particle "
                                       "in one step, in dx (0: no limit)", min=0.0, max=1.0),
@@ -265,7 +269,7 @@ ENGINE_DEFAULTS = {
     "position_update": "trapezoid", "nu": 1.0e-6,
     "turbulence": "none", "smagorinsky_cs": 0.12, "wall_shear": "no_slip", "wall_roughness": 0.0, "t_end": 1.0, "output_interval": 0.1,
     "gauge_interval": 0.01, "log_every": 1, "precision": "f64", "n_dummy": 2,
-    "max_neighbours": 64, "particle_sort_interval": 0, "wall_contact": 0.75, "fluid_contact": 0.0, "position_correction_limit": 0.1, "wall_hydrostatic_flux": False, "corrected_gradient_walls": "all", "free_surface_mirror": False, "ppe_surface_density": "summation", "free_surface_velocity": "own", "cg_preconditioner": "multigrid", "ppe_operator": "stored",
+    "max_neighbours": 64, "particle_sort_interval": 0, "wall_contact": 0.75, "fluid_contact": 0.0, "fluid_contact_pairs": "all", "position_correction_limit": 0.1, "wall_hydrostatic_flux": False, "corrected_gradient_walls": "all", "free_surface_mirror": False, "ppe_surface_density": "summation", "free_surface_velocity": "own", "cg_preconditioner": "multigrid", "ppe_operator": "stored",
     "shifting": 0.0, "checkpoint_wall_s": 300.0, "fixed_dt_check": "cut", "checkpoint_interval": None,
     "pressure_probes": {}, "pressure_colour": "symmetric", "pressure_colour_max": None,
     "perturbation": 0.0, "seed": 0,
@@ -275,7 +279,7 @@ ENGINE_DEFAULTS = {
 SOLVER_KEYS = ["h_over_dx", "dt", "courant", "viscous_coef", "dt_max", "surface_coef", "cg_tol", "cg_max_iter",
                "error_cg_tol", "beta", "fs_position_divergence", "density_relaxation", "ppe_source", "near_surface_expansion", "density_error_correction",
                "free_surface_pressure", "negative_pressure", "pressure_gradient",
-               "position_update", "nu", "turbulence", "smagorinsky_cs", "wall_shear", "wall_roughness", "precision", "max_neighbours", "particle_sort_interval", "wall_contact", "fluid_contact",
+               "position_update", "nu", "turbulence", "smagorinsky_cs", "wall_shear", "wall_roughness", "precision", "max_neighbours", "particle_sort_interval", "wall_contact", "fluid_contact", "fluid_contact_pairs",
                "position_correction_limit", "wall_hydrostatic_flux", "corrected_gradient_walls", "free_surface_mirror", "ppe_surface_density", "free_surface_velocity",
                "cg_preconditioner", "ppe_operator", "shifting", "fixed_dt_check"]
 
