@@ -27,9 +27,12 @@ def pairs_set():
                        domain=(0.0, 0.3, 0.0, 0.3))
 
 
-def predicted(ti_debug, contact):
+def predicted(ti_debug, contact, pairs="all", surface=None):
     from kernels.solver import ISPHSolver, SolverParams
-    sol = ISPHSolver(pairs_set(), SolverParams(g=0.0, nu=0.0, fluid_contact=contact))
+    sol = ISPHSolver(pairs_set(), SolverParams(g=0.0, nu=0.0, fluid_contact=contact,
+                                               fluid_contact_pairs=pairs))
+    if surface is not None:      # the last classification's flags, as a step would leave them
+        sol.free_surface.from_numpy(np.asarray(surface, dtype=np.int32))
     sol.build_neighbours(sol.x)
     sol.summation_density(sol.x, sol.rho)
     sol.predict(DT)
@@ -59,3 +62,25 @@ def test_contact_distance_is_measured_at_r_star(ti_debug, contact):
     _, v, _ = predicted(ti_debug, contact)
     changed = np.abs(v - v0).max(axis=1) > 1e-12
     assert changed.tolist() == ([False] * 6 if contact < 0.3 else [True, True] + [False] * 4)
+
+
+@pytest.mark.parametrize("pairs,surface,expected", [
+    # pair A's first particle free surface, its second not
+    ("surface", [1, 0, 0, 0, 0, 0], True),
+    ("surface_both", [1, 0, 0, 0, 0, 0], False),
+    ("surface_both", [1, 1, 0, 0, 0, 0], True),
+    ("surface", [0, 0, 1, 1, 1, 1], False),      # the other pairs' flags do not act on A
+    ("all", [0, 0, 0, 0, 0, 0], True),
+])
+def test_contact_pairs_scope_by_the_free_surface_flags(ti_debug, pairs, surface, expected):
+    v0 = pairs_set().v
+    sol, v, _ = predicted(ti_debug, 0.5, pairs, surface)
+    changed = np.abs(v - v0).max(axis=1) > 1e-12
+    assert changed.tolist() == [expected] * 2 + [False] * 4
+    assert int(sol.fluid_contact.hits[None]) == (2 if expected else 0)
+
+
+def test_contact_pairs_setting_is_checked():
+    from kernels.contact import FluidContact
+    with pytest.raises(ValueError, match="fluid_contact_pairs"):
+        FluidContact.__init__(object.__new__(FluidContact), None, None, 0.5, "bulk")
