@@ -28,8 +28,9 @@ particle meets several, their corrections add).
 `pairs` says which pairs: "all"; "surface", a pair of which at least one was free surface at
 the last step's classification (p = 0 imposed: nothing in the projection keeps it apart from
 its neighbour); "surface_both", both were.  In the water below the surface the PPE holds the
-particles apart itself, and an inelastic contact there takes energy where opposing flows
-meet (the sill's reflected bore at G4: docs/pressure_field.md, "Spray that collides").
+particles apart itself.  Measured on the sill (docs/pressure_field.md, "fluid_contact_pairs"):
+most contacts are surface pairs; no scope changes the reflected bore's height at G4, only
+when its front passes.
 """
 
 import taichi as ti
