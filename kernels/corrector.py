@@ -4,7 +4,10 @@
 
 (or r* + du** dt, the positions the PPE made density-invariant: position_update "projected"),
 with the pressure gradient of eq. 7 (symmetric), the kernel-corrected one of Bonet & Lok, or
-a hybrid (corrected on free-surface particles only), and a wall-contact guard.
+a hybrid (corrected on free-surface particles only), and a wall-contact guard.  Where the
+free surface carries a Dirichlet value other than 0 (free_surface_pressure extrapolated), the
+symmetric form takes that value as its reference under the surface
+(symmetric_gradient_reference "surface"; docs/pressure_field.md).
 """
 
 import taichi as ti
@@ -31,11 +34,9 @@ class PressureCorrector:
         self.order = state.order      # the particle loops' visiting order (state.loop_order)
         self.gradient = PRESSURE_GRADIENTS[prm.pressure_gradient]
         self.trapezoid = 1 if prm.position_update == "trapezoid" else 0
-        # the particles' accelerations are read only by the extrapolated free-surface value
-        self.record_acc = 1 if prm.free_surface_pressure == "extrapolated" else 0
         self.h, self.mass, self.rho0 = state.h, state.mass, state.rho0
         self.x, self.v, self.xs, self.vs = state.x, state.v, state.xs, state.vs
-        self.p, self.rho_star, self.acc = state.p, state.rho_star, state.acc
+        self.p, self.rho_star = state.p, state.rho_star
         self.kind, self.alive, self.free_surface = state.kind, state.alive, state.free_surface
         self.rho_of = state.rho_of
         self.nbr_count, self.nbr = grid.nbr_count, grid.nbr
@@ -49,6 +50,12 @@ class PressureCorrector:
         self.wet_walls_only = scalar_field(ti.i32, 1 if prm.corrected_gradient_walls == "wet" else 0)
         self.unknown = state.unknown
         self.wall_of = state.wall_of
+        # the symmetric gradient's reference where the surface cuts the support: the
+        # surface particles' Dirichlet value (only differs from the paper's 0 with a
+        # non-zero Dirichlet value, free_surface_pressure extrapolated)
+        self.surface_reference = (prm.symmetric_gradient_reference == "surface" and
+                                  prm.free_surface_pressure == "extrapolated")
+        self.p_known = state.p_known
         self.bulk_surface_velocity = prm.free_surface_velocity == "bulk"
         if self.bulk_surface_velocity:
             self.v_bulk = ti.Vector.field(2, fp, shape=self.N)
@@ -64,7 +71,7 @@ class PressureCorrector:
 
     def correct(self, dt: float) -> float:
         """The corrector; returns the largest fluid speed."""
-        self._corrector(dt, self.gradient, self.trapezoid, self.record_acc)
+        self._corrector(dt, self.gradient, self.trapezoid)
         if self.bulk_surface_velocity:
             self._bulk_surface_velocity()
             self.fluid_stats()          # the largest speed and the energy of the velocities kept
@@ -110,6 +117,9 @@ class PressureCorrector:
         rhoi = self.rho_star[i]
         gp = ti.Vector([0.0, 0.0])
         gq = ti.Vector([0.0, 0.0])
+        cut = ti.Vector([0.0, 0.0])     # sum_j m (1/rho_i^2 + 1/rho_j^2) grad_i W_ij
+        w_fs = 0.0                      # Shepard sums of the surface neighbours' p_known
+        p_fs = 0.0
         near_wall = 0
         for k in range(self.nbr_count[i]):
             j = self.nbr[i, k]
@@ -121,8 +131,23 @@ class PressureCorrector:
                 gp += m * (p[i] / (rhoi * rhoi) + p[j] / (rhoj * rhoj)) * dw / r * rij
                 if ti.static(both):
                     gq += m * (q[i] / (rhoi * rhoi) + q[j] / (rhoj * rhoj)) * dw / r * rij
+                if ti.static(self.surface_reference):
+                    cut += m * (1.0 / (rhoi * rhoi) + 1.0 / (rhoj * rhoj)) * dw / r * rij
+                    if self.kind[j] == FLUID and self.free_surface[j] == 1:
+                        wj = w_cubic(r, h)
+                        w_fs += wj
+                        p_fs += wj * self.p_known[j]
             if self.kind[j] != FLUID and r < self.contact[None] and r > 0.0:
                 near_wall = 1
+        if ti.static(self.surface_reference):
+            # the symmetric form's error where the free surface cuts the support is
+            # 2 (p_i - p_ref) sum_j V_j grad W_ij / rho, p_ref the pressure it implies at the
+            # surface particles' centres (0 in the paper's form); with a non-zero Dirichlet
+            # value there (free_surface_pressure extrapolated) the reference is that value
+            # (the surface neighbours' Shepard average), taken out: p_i - p_ref in place of
+            # p_i for every pair of i (a constant drops out of a full support unchanged)
+            if w_fs > 0.0:
+                gp -= (p_fs / w_fs) * cut
         return gp, gq, near_wall
 
     @ti.func
@@ -165,7 +190,7 @@ class PressureCorrector:
         return gp / rho0, gq / rho0, near_wall
 
     @ti.kernel
-    def _corrector(self, dt: ti.f64, corrected: ti.i32, trapezoid: ti.i32, record_acc: ti.i32):
+    def _corrector(self, dt: ti.f64, corrected: ti.i32, trapezoid: ti.i32):
         """u_{t+1} = u* - (1/rho) grad p dt; r_{t+1} = r_t + (u_{t+1} + u_t)/2 dt (eq. 19);
         with the position correction also r_{t+1} -= dt^2 (1/rho) grad p_err (both gradients
         in one pass over the neighbours)."""
@@ -217,8 +242,6 @@ class PressureCorrector:
                                         held = 1
                 if hit == 1:
                     self.contacts[None] += 1
-                if record_acc == 1:                 # for the free-surface pressure
-                    self.acc[i] = (vnew - self.v[i]) / dt
                 if trapezoid == 1 and hit == 0:     # eq. 19 as printed
                     self.x[i] = self.x[i] + 0.5 * (vnew + self.v[i]) * dt
                 else:                  # r* + du** dt: the positions the PPE made density-invariant

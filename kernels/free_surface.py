@@ -9,9 +9,13 @@ The Dirichlet value of a free-surface particle (`free_surface_pressure`): "zero"
 puts p = 0 at the particle's centre, half a spacing inside the water, which under-presses a
 tank at rest by rho0 g dx/2 everywhere; "extrapolated" puts p = 0 where the water ends, a
 distance delta = dx/2 outward along the surface normal n = -grad C/|grad C|, by a first-order
-extrapolation with the gradient the momentum equation gives, grad p = rho0 (g - a):
-p_i = max(0, -delta rho0 n.(g - a_i)), a_i the particle's acceleration over the last step
-(rho0 g dx/2 at rest, 0 in free fall, never a tension).
+extrapolation with the hydrostatic gradient: p_i = max(0, -delta rho0 n.g) (rho0 g dx/2 under
+a level surface, 0 on a face that looks down, never a tension).  The gradient the momentum
+equation gives, rho0 (g - a), with a_i the particle's acceleration over the last step, was
+tried and measured: the lagged acceleration made the hump's reflected bore 30 % low at
+x/h0 = 6 (docs/pressure_field.md).  With it, a dry wall particle that surface fluid touches
+takes their values extended to it hydrostatically (below), and the corrector's symmetric
+gradient takes the surface's value as its reference (kernels/corrector.py).
 """
 
 import taichi as ti
@@ -21,7 +25,7 @@ from .particles import FLUID, WALL
 from .sph_kernel import make_taichi_kernel_funcs
 from .state import ParticleState, scalar_field
 
-_, dwdr_cubic = make_taichi_kernel_funcs()
+w_cubic, dwdr_cubic = make_taichi_kernel_funcs()
 
 
 @ti.data_oriented
@@ -44,7 +48,7 @@ class FreeSurface:
         self.n_fs = ti.field(ti.i32, shape=())
         self.extrapolate = 1 if prm.free_surface_pressure == "extrapolated" else 0
         self.gravity, self.dx_f = state.gravity, state.dx_f
-        self.acc, self.p_known = state.acc, state.p_known
+        self.p_known = state.p_known
 
     def dirichlet_values(self):
         """The pressure of the free-surface particles (after classify); nothing to do for
@@ -54,8 +58,9 @@ class FreeSurface:
 
     @ti.kernel
     def _extrapolated_surface_pressure(self):
-        """p_i = max(0, -delta rho0 n.(g - a_i)) on free-surface fluid, delta = dx/2,
-        n = -grad C / |grad C|, grad C = sum_j V_j grad_i W_ij at r*; 0 elsewhere."""
+        """p_i = max(0, -delta rho0 n.g) on free-surface fluid, delta = dx/2,
+        n = -grad C / |grad C|, grad C = sum_j V_j grad_i W_ij at r*; on dry wall particles
+        the surface fluid's values extended hydrostatically; 0 elsewhere."""
         h, rho0 = self.h[None], self.rho0[None]
         vol = self.mass[None] / rho0
         g = ti.Vector([0.0, -self.gravity[None]])
@@ -73,7 +78,28 @@ class FreeSurface:
                         gc += vol * dwdr_cubic(r, h) / r * rij
                 if gc.norm() > 0.0:
                     n = -gc / gc.norm()
-                    self.p_known[i] = ti.max(0.0, -delta * rho0 * n.dot(g - self.acc[i]))
+                    self.p_known[i] = ti.max(0.0, -delta * rho0 * n.dot(g))
+        # a dry wall particle (no unknown) that surface fluid touches takes their values
+        # extended hydrostatically to it (Adami, Hu & Adams 2012, eq. 27, a wall at rest),
+        # p_w = max(0, sum_s W_ws (p_s + rho0 g (y_s - y_w)) / sum_s W_ws), 0 without one:
+        # with p = 0 there a sheet of surface particles on a dry bed would be pressed into
+        # the bed by its own Dirichlet value
+        for iq in range(self.N):
+            i = self.order[iq]
+            if self.kind[i] == WALL and self.alive[i] == 1 and self.unknown[i] == 0:
+                ws = 0.0
+                ps = 0.0
+                for k in range(self.nbr_count[i]):
+                    j = self.nbr[i, k]
+                    r = (self.xs[i] - self.xs[j]).norm()
+                    if self.kind[j] == FLUID and self.alive[j] == 1 and \
+                            self.free_surface[j] == 1 and r < 2.0 * h:
+                        wj = w_cubic(r, h)
+                        ws += wj
+                        ps += wj * (self.p_known[j] + rho0 * self.gravity[None] *
+                                    (self.xs[j][1] - self.xs[i][1]))
+                if ws > 0.0:
+                    self.p_known[i] = ti.max(0.0, ps / ws)
 
     @ti.kernel
     def classify(self):

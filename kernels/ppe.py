@@ -217,6 +217,8 @@ class PressurePoisson:
                                 if self.unknown[w] == 1:
                                     col = w
                                     rhs += a * self.c_dummy[j]
+                                elif dirichlet == 1:
+                                    rhs += a * self.p_known[w]    # a dry wall's level
                         else:
                             diag += a
                             if self.unknown[j] == 1:
@@ -336,6 +338,8 @@ class PressurePoisson:
                             if self.unknown[self.wall_of[i]] == 1:
                                 u = self.wall_of[i]
                                 ci = self.c_dummy[i]
+                            elif dirichlet == 1:
+                                ci = self.p_known[self.wall_of[i]]
                         elif self.unknown[i] == 1:
                             u = i
                         elif dirichlet == 1:
@@ -425,6 +429,6 @@ class PressurePoisson:
             i = self.order[iq]
             if self.kind[i] == DUMMY:
                 w = self.wall_of[i]
-                self.p[i] = 0.0
+                self.p[i] = self.p_known[w]      # a dry wall's level (0 but with an extrapolated surface)
                 if self.unknown[w] == 1:
                     self.p[i] = self.p[w] + self.c_dummy[i]

@@ -104,6 +104,9 @@ class SolverParams:
     wall_hydrostatic_flux: bool = False
     # the corrected gradient's wall terms: "all" wall and dummy particles, or "wet" ones only
     corrected_gradient_walls: str = "all"
+    # the symmetric pressure gradient's reference pressure at the surface particles: "zero"
+    # (the paper's form) or "surface" (their Dirichlet value: free_surface_pressure extrapolated)
+    symmetric_gradient_reference: str = "surface"
     # the PPE rows next to the free surface gain the point beyond each surface neighbour
     free_surface_mirror: bool = False
     # the density of a free-surface particle in the PPE's coefficients: "summation" or "reference"
@@ -173,7 +176,7 @@ class ISPHSolver:
         self.shifting = ParticleShifting(st, self.grid, prm.shifting) if prm.shifting > 0 else None
         self.open_end = OpenEnd(st, ps.outlet_x) if ps.outlet_x is not None else None
         # what a step carries to the next, per particle (everything else is computed afresh)
-        carried = [st.x, st.v, st.p, st.alive, st.acc, st.free_surface] + \
+        carried = [st.x, st.v, st.p, st.alive, st.free_surface] + \
             ([self.ppe.p_err] if self.ppe.split_error else [])
         self.cell_order = FluidCellOrder(ps.kind, (ps.domain[0], ps.domain[2]), self.r_list,
                                          prm.particle_sort_interval, carried,

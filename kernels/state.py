@@ -111,7 +111,6 @@ class ParticleState:
         self.free_surface = ti.field(ti.i32, shape=n)
         self.unknown = ti.field(ti.i32, shape=n)   # carries a PPE unknown
         self.p_known = sca()     # the pressure of a particle without an unknown (Dirichlet)
-        self.acc = vec()         # each fluid particle's acceleration over the last step
         # the particle loops visit particle order[q] at slot q (loop_order: the threads'
         # shares balanced); every kernel's `for iq in range(N): i = order[iq]`
         self.order = ti.field(ti.i32, shape=n)
@@ -138,7 +137,6 @@ class ParticleState:
         self.free_surface.fill(0)
         self.unknown.fill(0)
         self.p_known.fill(0.0)
-        self.acc.fill(0.0)
         self.order.from_numpy(loop_order(ps.n, parallel_threads()))
 
     @ti.func

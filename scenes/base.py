@@ -160,7 +160,9 @@ ENGINE_SETTINGS = {
                                    "whole): 0 none, 1 whole as in the bulk", min=0.0, max=1.0),
     "free_surface_pressure": Spec("str", "Dirichlet value on free-surface particles: zero "
                                   "(the paper, p = 0 at the particle) or extrapolated (p = 0 "
-                                  "dx/2 outward, where the water ends)",
+                                  "dx/2 outward, where the water ends: rho0 g dx/2 under a "
+                                  "level surface; dry walls under surface fluid extend it "
+                                  "hydrostatically; docs/pressure_field.md)",
                                   choices=["zero", "extrapolated"]),
     "negative_pressure": Spec("str", "after the solve: keep a negative pressure, or clip it "
                               "to 0 (water holds no tension)", choices=["keep", "clip"]),
@@ -209,6 +211,13 @@ ENGINE_SETTINGS = {
                                      "particles) sums all wall and dummy particles, or only those "
                                      "of wet walls (a dry wall's p = 0 above the waterline is not "
                                      "the pressure's linear extension)", choices=["all", "wet"]),
+    "symmetric_gradient_reference": Spec(
+        "str", "the symmetric pressure gradient (eq. 7) where the free surface cuts a "
+        "particle's support: zero (the paper: it implies p = 0 at the surface particles' "
+        "centres) or surface (the surface particles' Dirichlet value taken out of p_i, so that "
+        "free_surface_pressure extrapolated does not push the rows under the surface up; "
+        "the same as zero with free_surface_pressure zero; docs/pressure_field.md)",
+        choices=["zero", "surface"]),
     "free_surface_mirror": Spec("bool", "a PPE row next to the free surface gains, for each "
                                 "surface neighbour j within h, the point beyond it (2 r_j - r_i) "
                                 "at the linear extension 2 p_j - p_i: the Laplacian's support "
@@ -269,7 +278,7 @@ ENGINE_DEFAULTS = {
     "position_update": "trapezoid", "nu": 1.0e-6,
     "turbulence": "none", "smagorinsky_cs": 0.12, "wall_shear": "no_slip", "wall_roughness": 0.0, "t_end": 1.0, "output_interval": 0.1,
     "gauge_interval": 0.01, "log_every": 1, "precision": "f64", "n_dummy": 2,
-    "max_neighbours": 64, "particle_sort_interval": 0, "wall_contact": 0.75, "fluid_contact": 0.0, "fluid_contact_pairs": "all", "position_correction_limit": 0.1, "wall_hydrostatic_flux": False, "corrected_gradient_walls": "all", "free_surface_mirror": False, "ppe_surface_density": "summation", "free_surface_velocity": "own", "cg_preconditioner": "multigrid", "ppe_operator": "stored",
+    "max_neighbours": 64, "particle_sort_interval": 0, "wall_contact": 0.75, "fluid_contact": 0.0, "fluid_contact_pairs": "all", "position_correction_limit": 0.1, "wall_hydrostatic_flux": False, "corrected_gradient_walls": "all", "symmetric_gradient_reference": "surface", "free_surface_mirror": False, "ppe_surface_density": "summation", "free_surface_velocity": "own", "cg_preconditioner": "multigrid", "ppe_operator": "stored",
     "shifting": 0.0, "checkpoint_wall_s": 300.0, "fixed_dt_check": "cut", "checkpoint_interval": None,
     "pressure_probes": {}, "pressure_colour": "symmetric", "pressure_colour_max": None,
     "perturbation": 0.0, "seed": 0,
@@ -280,7 +289,7 @@ SOLVER_KEYS = ["h_over_dx", "dt", "courant", "viscous_coef", "dt_max", "surface_
                "error_cg_tol", "beta", "fs_position_divergence", "density_relaxation", "ppe_source", "near_surface_expansion", "density_error_correction",
                "free_surface_pressure", "negative_pressure", "pressure_gradient",
                "position_update", "nu", "turbulence", "smagorinsky_cs", "wall_shear", "wall_roughness", "precision", "max_neighbours", "particle_sort_interval", "wall_contact", "fluid_contact", "fluid_contact_pairs",
-               "position_correction_limit", "wall_hydrostatic_flux", "corrected_gradient_walls", "free_surface_mirror", "ppe_surface_density", "free_surface_velocity",
+               "position_correction_limit", "wall_hydrostatic_flux", "corrected_gradient_walls", "symmetric_gradient_reference", "free_surface_mirror", "ppe_surface_density", "free_surface_velocity",
                "cg_preconditioner", "ppe_operator", "shifting", "fixed_dt_check"]
 
 

@@ -30,6 +30,11 @@ courant: 0.4
 dt_max: 0.004
 error_cg_tol: 0.01
 surface_coef: 0.0
+# the free surface's Dirichlet value where the water ends, dx/2 beyond the surface particles
+# (free_surface_pressure extrapolated; docs/pressure_field.md, "The free surface where the
+# water ends"): Table 1 6.67 +- 0.38 %, Table 2 7.61 +- 1.90 % at dx 0.014,
+# 3 runs (zero: 7.94 +- 0.84, 8.18 +- 1.44)
+free_surface_pressure: extrapolated
 t_end: 9.5                # s (T = 59.5)
 output_interval: 0.25
 gauge_interval: 0.01

@@ -7,7 +7,7 @@ import os
 import numpy as np
 import pytest
 
-from kernels.particles import DUMMY, FLUID
+from kernels.particles import DUMMY, FLUID, WALL
 from kernels.sph_kernel import dwdr_numpy, w_numpy
 from ppe_helpers import dense_matrix, step_to_ppe
 
@@ -117,7 +117,7 @@ def test_extrapolated_surface_value_at_rest(ti_debug):
     pk = sol.particle_state.p_known.to_numpy()
     # g dt^2 of predicted fall changes nothing at first order: the normal is vertical
     assert np.allclose(pk[mid], RHO0 * G * 0.5 * s["dx"], rtol=1e-6)
-    assert np.all(pk[~fs] == 0.0)
+    assert np.all(pk[~fs & (ps.kind == FLUID)] == 0.0)     # (dry walls: the test below)
     ok = sol.solve_pressure(1e-10, 5000)[2]
     assert ok and np.allclose(sol.p.to_numpy()[fs], pk[fs])      # Dirichlet values kept
     sol0, _, _ = tank_solver()
@@ -642,3 +642,96 @@ def test_bulk_surface_velocity_against_its_formula(ti_debug):
         checked += 1
     assert checked > 10
     assert vmax == pytest.approx(np.linalg.norm(v[kind == FLUID], axis=1).max(), rel=1e-12)
+
+
+def test_symmetric_gradient_surface_reference_against_its_formula(ti_debug):
+    # Law: with free_surface_pressure extrapolated and symmetric_gradient_reference "surface"
+    # (the default) a bulk fluid particle's velocity becomes
+    # u* - dt [sum_j m (p_i/rho_i^2 + p_j/rho_j^2) grad W_ij - q_i sum_j m (1/rho_i^2 +
+    # 1/rho_j^2) grad W_ij], q_i = sum_s W_is p_s / sum_s W_is over its free-surface
+    # neighbours s (their Dirichlet values), 0 without one; "zero" is the paper's eq. 7
+    dt = 0.001
+    res = {}
+    for mode in ("surface", "zero"):
+        sol, s, ps = tank_solver(free_surface_pressure="extrapolated",
+                                 symmetric_gradient_reference=mode)
+        step_to_ppe(sol, dt)
+        assert sol.solve_pressure(1e-10, 5000)[2]
+        sol.ppe.dummy_pressure(0)
+        p = sol.p.to_numpy()
+        xs, vs = sol.xs.to_numpy(), sol.vs.to_numpy()
+        sol.corrector.correct(dt)
+        res[mode] = (sol, p, xs, vs, sol.v.to_numpy())
+    sol, p, xs, vs, v = res["surface"]
+    np.testing.assert_allclose(p, res["zero"][1], rtol=1e-12, atol=1e-9)   # the PPE is the same
+    kind, fs = sol.kind.to_numpy(), sol.free_surface.to_numpy() == 1
+    rho_s = np.where(kind == FLUID, sol.rho_star.to_numpy(), RHO0)
+    pk = sol.particle_state.p_known.to_numpy()
+    cnt, nbr = sol.grid.nbr_count.to_numpy(), sol.grid.nbr.to_numpy()
+    h, m = sol.h_val, sol.mass_val
+    near = far = 0
+    for i in np.flatnonzero(~fs & (kind == FLUID)):
+        js = nbr[i, :cnt[i]]
+        rij = xs[i] - xs[js]
+        r = np.linalg.norm(rij, axis=1)
+        use = (r < 2 * h) & (r > 0)
+        js, rij, r = js[use], rij[use], r[use]
+        gw = (dwdr_numpy(r, h) / r)[:, None] * rij
+        c = m * (1 / rho_s[i] ** 2 + 1 / rho_s[js] ** 2)
+        gp = np.sum((m * (p[i] / rho_s[i] ** 2 + p[js] / rho_s[js] ** 2))[:, None] * gw, 0)
+        surf = (kind[js] == FLUID) & fs[js]
+        q = 0.0
+        if surf.any():
+            w = w_numpy(r[surf], h)
+            q = float((w * pk[js[surf]]).sum() / w.sum())
+            near += 1
+        else:
+            far += 1
+            assert np.array_equal(v[i], res["zero"][4][i])     # no surface neighbour: eq. 7
+        cut = np.sum(c[:, None] * gw, 0)
+        assert v[i] == pytest.approx(vs[i] - dt * (gp - q * cut), rel=1e-9, abs=1e-12)
+    assert near > 10 and far > 10
+
+
+def test_dry_wall_value_under_an_extrapolated_surface(ti_debug):
+    # Law: with free_surface_pressure extrapolated a wall particle without an unknown takes
+    # p_w = max(0, sum_s W_ws (p_s + rho0 g (y_s - y_w)) / sum_s W_ws) over the free-surface
+    # fluid s within 2h (Adami, Hu & Adams 2012, eq. 27), 0 without one; its dummies take
+    # p_w; with "zero" every dry wall stays at 0.  Checked on the tank's side walls at the
+    # waterline (dry walls above the water, surface particles beside them).
+    sol, s, ps = tank_solver(free_surface_pressure="extrapolated")
+    step_to_ppe(sol, 0.001)
+    assert sol.solve_pressure(1e-10, 5000)[2]
+    sol.ppe.dummy_pressure(0)
+    kind, unknown = sol.kind.to_numpy(), sol.unknown.to_numpy() == 1
+    fs = sol.free_surface.to_numpy() == 1
+    xs, pk, p = sol.xs.to_numpy(), sol.particle_state.p_known.to_numpy(), sol.p.to_numpy()
+    wall_of = sol.particle_state.wall_of.to_numpy()
+    cnt, nbr = sol.grid.nbr_count.to_numpy(), sol.grid.nbr.to_numpy()
+    h = sol.h_val
+    touched = untouched = 0
+    for w in np.flatnonzero((kind == WALL) & ~unknown):
+        js = nbr[w, :cnt[w]]
+        r = np.linalg.norm(xs[w] - xs[js], axis=1)
+        surf = (kind[js] == FLUID) & fs[js] & (r < 2 * h)
+        want = 0.0
+        if surf.any():
+            wt = w_numpy(r[surf], h)
+            want = max(0.0, float((wt * (pk[js[surf]] + RHO0 * G * (xs[js[surf], 1] - xs[w, 1])))
+                                  .sum() / wt.sum()))
+            touched += want > 0.0
+        else:
+            untouched += 1
+        assert pk[w] == pytest.approx(want, rel=1e-12, abs=1e-9)
+        assert p[w] == pytest.approx(want, rel=1e-12, abs=1e-9)     # the solve keeps it
+        ds = np.flatnonzero((kind == DUMMY) & (wall_of == w))
+        assert np.allclose(p[ds], want, rtol=1e-12, atol=1e-9)
+    assert touched >= 2 and untouched >= 2
+    sol0, _, _ = tank_solver()
+    step_to_ppe(sol0, 0.001)
+    assert sol0.solve_pressure(1e-10, 5000)[2]
+    sol0.ppe.dummy_pressure(0)
+    dry0 = (sol0.kind.to_numpy() != FLUID) & (sol0.unknown.to_numpy() == 0)
+    k0 = sol0.kind.to_numpy()
+    dry0 &= (k0 == WALL) | ((k0 == DUMMY) & (sol0.unknown.to_numpy()[sol0.particle_state.wall_of.to_numpy()] == 0))
+    assert np.all(sol0.p.to_numpy()[dry0] == 0.0)

@@ -20,11 +20,12 @@ def hydrostatic_run(tmp_path_factory):
 
 def test_hydrostatic_pressure(hydrostatic_run):
     # at rest, p = rho0 g (H - y) in the interior (RMS over interior fluid, relative to rho0 g H).
-    # Measured: 2.25 % at dx = 0.02 (2.45 % before the free-surface step bound; 2.24 % at
-    # 0.01): Dirichlet p = 0 sits at the centres of the free-surface particles, half a
-    # spacing below the surface; the issue's 2 % is not reached.
+    # The scene's default free_surface_pressure extrapolated puts p = 0 where the water ends
+    # (docs/pressure_field.md): measured 0.18-0.76 % at dx = 0.02 over 3 runs at round-off
+    # (isph validate --quality quick), 0.43 +- 0.04 % at dx 0.01; with the paper's p = 0 at
+    # the surface particles' centres 2.05 +- 0.02 % (half a spacing's weight missing)
     m = hydrostatic_run[3]["metrics"]
-    assert m["pressure_rms_error"] < 0.026
+    assert m["pressure_rms_error"] < 0.01
 
 
 def test_hydrostatic_rest_and_containment(hydrostatic_run):
