@@ -506,22 +506,25 @@ def test_wall_hydrostatic_flux_supports_the_tank_at_the_first_step(ti_debug):
     assert 0.96 < r1 < 1.01 and f1 < 0.03
 
 
+def corrected_tank_step(dt, **over):
+    """A tank's step to the corrector: (solver, p after the solve, r*, u*, u after it)."""
+    sol, s, ps = tank_solver(**over)
+    step_to_ppe(sol, dt)
+    assert sol.solve_pressure(1e-10, 5000)[2]
+    sol.ppe.dummy_pressure(0)
+    p = sol.p.to_numpy()
+    xs, vs = sol.xs.to_numpy(), sol.vs.to_numpy()
+    sol.corrector.correct(dt)
+    return sol, p, xs, vs, sol.v.to_numpy()
+
+
 def test_corrected_gradient_of_wet_walls_against_its_formula(ti_debug):
     # Law: with corrected_gradient_walls "wet" a free-surface particle's velocity becomes
     # u* - dt B^-1 sum_j V_j (p_j - p_i) grad W_ij / rho0, B = sum_j V_j (r_j - r_i) (x) grad W_ij,
     # both sums over the fluid and the particles of wet walls only (a wall particle without
     # an unknown and its dummies left out); "all" (the default) keeps them
     dt = 0.004
-    res = {}
-    for mode in ("wet", "all"):
-        sol, s, ps = tank_solver(corrected_gradient_walls=mode)
-        step_to_ppe(sol, dt)
-        assert sol.solve_pressure(1e-10, 5000)[2]
-        sol.ppe.dummy_pressure(0)
-        p = sol.p.to_numpy()
-        xs, vs = sol.xs.to_numpy(), sol.vs.to_numpy()
-        sol.corrector.correct(dt)
-        res[mode] = (sol, p, xs, vs, sol.v.to_numpy())
+    res = {mode: corrected_tank_step(dt, corrected_gradient_walls=mode) for mode in ("wet", "all")}
     sol, p, xs, vs, v = res["wet"]
     kind, unknown = sol.kind.to_numpy(), sol.unknown.to_numpy() == 1
     fs = sol.free_surface.to_numpy() == 1
@@ -651,17 +654,9 @@ def test_symmetric_gradient_surface_reference_against_its_formula(ti_debug):
     # 1/rho_j^2) grad W_ij], q_i = sum_s W_is p_s / sum_s W_is over its free-surface
     # neighbours s (their Dirichlet values), 0 without one; "zero" is the paper's eq. 7
     dt = 0.001
-    res = {}
-    for mode in ("surface", "zero"):
-        sol, s, ps = tank_solver(free_surface_pressure="extrapolated",
-                                 symmetric_gradient_reference=mode)
-        step_to_ppe(sol, dt)
-        assert sol.solve_pressure(1e-10, 5000)[2]
-        sol.ppe.dummy_pressure(0)
-        p = sol.p.to_numpy()
-        xs, vs = sol.xs.to_numpy(), sol.vs.to_numpy()
-        sol.corrector.correct(dt)
-        res[mode] = (sol, p, xs, vs, sol.v.to_numpy())
+    res = {mode: corrected_tank_step(dt, free_surface_pressure="extrapolated",
+                                     symmetric_gradient_reference=mode)
+           for mode in ("surface", "zero")}
     sol, p, xs, vs, v = res["surface"]
     np.testing.assert_allclose(p, res["zero"][1], rtol=1e-12, atol=1e-9)   # the PPE is the same
     kind, fs = sol.kind.to_numpy(), sol.free_surface.to_numpy() == 1
