@@ -144,8 +144,9 @@ class PressureCorrector:
             # 2 (p_i - p_ref) sum_j V_j grad W_ij / rho, p_ref the pressure it implies at the
             # surface particles' centres (0 in the paper's form); with a non-zero Dirichlet
             # value there (free_surface_pressure extrapolated) the reference is that value
-            # (the surface neighbours' Shepard average), taken out: p_i - p_ref in place of
-            # p_i for every pair of i (a constant drops out of a full support unchanged)
+            # (the surface neighbours' Shepard average), taken out of both pressures of
+            # every pair of i: (p_i - p_ref)/rho_i^2 + (p_j - p_ref)/rho_j^2 (a constant
+            # drops out of a full support unchanged)
             if w_fs > 0.0:
                 gp -= (p_fs / w_fs) * cut
         return gp, gq, near_wall
