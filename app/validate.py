@@ -1,7 +1,7 @@
 """`isph validate`: every validation case of the project, run N times, against the experiment
 and the source paper's own result.
 
-    isph validate [--quality quick|paper] [--repeat N] [--jobs N] [--scheduler ADDRESS]
+    isph validate [--quality quick|paper] [--repeat N] [--jobs N] [--threads N] [--scheduler ADDRESS]
                   [--cases a,b] [--set key=value ...] --out DIR
 
 Each case is a scene at the spacings of the quality asked for: `quick` (coarse, about 15
@@ -136,9 +136,9 @@ def measure_table(measures, summaries) -> dict:
     return meas
 
 
-def plan_tasks(cases, quality: str, repeat: int, sets: dict, out: str):
+def plan_tasks(cases, quality: str, repeat: int, sets: dict, out: str, threads: int = 1):
     """One task per case and repeat, each resolved by its scene first (a bad setting stops
-    the validation before any run)."""
+    the validation before any run); each run on `threads` Taichi CPU threads."""
     from scenes import get_scene
     from app.sweep import source_root
     tasks = []
@@ -153,7 +153,7 @@ def plan_tasks(cases, quality: str, repeat: int, sets: dict, out: str):
             tasks.append({"name": f"{case.name}/r{k}", "case": case.name, "repeat": k,
                           "scene": case.scene, "overrides": over, "settings": s,
                           "out": os.path.join(out, "runs", case.name, f"r{k}"),
-                          "threads": 1, "source_root": source_root(),
+                          "threads": threads, "source_root": source_root(),
                           "cost_s": case.cost_s.get(quality, 0.0)})
     return tasks
 
@@ -167,7 +167,7 @@ def longest_first(tasks):
 
 
 def run_validation(quality="quick", repeat=None, jobs=1, scheduler=None, cases=None,
-                   sets=None, out="validation", log=print) -> dict:
+                   sets=None, out="validation", log=print, threads=1) -> dict:
     from app.output import write_json
     from app.runner import git_revision
     from app.sweep import DaskExecutor, LocalExecutor, resumable, reusable, run_task
@@ -177,8 +177,10 @@ def run_validation(quality="quick", repeat=None, jobs=1, scheduler=None, cases=N
     repeat = QUALITY_REPEAT[quality] if repeat is None else int(repeat)
     if repeat < 1:
         raise SettingError(f"--repeat must be at least 1, got {repeat}")
+    if int(threads) < 1:
+        raise SettingError(f"--threads must be at least 1, got {threads}")
     chosen = select_cases(cases)
-    tasks = plan_tasks(chosen, quality, repeat, sets or {}, out)
+    tasks = plan_tasks(chosen, quality, repeat, sets or {}, out, threads=int(threads))
     os.makedirs(out, exist_ok=True)
     t0 = time.time()
     records, todo = {}, []
@@ -205,6 +207,7 @@ def run_validation(quality="quick", repeat=None, jobs=1, scheduler=None, cases=N
         finally:
             ex.close()
     result = {"quality": quality, "repeat": repeat, "perturbation_dx": PERTURBATION,
+              "threads_per_run": int(threads), "jobs": None if scheduler else int(jobs),
               "git_revision": git_revision(), "started": time.strftime(
                   "%Y-%m-%d %H:%M:%S", time.localtime(t0)),
               "wall_time_s": time.time() - t0, "cases": {}}
@@ -263,8 +266,12 @@ def validation_markdown(r: dict) -> str:
                          for k, v in c["settings"].items()) or "the scene's defaults"
         done = sum(1 for x in c["runs"] if x["status"] == "finished")
         wt = c["mean_wall_time_s"]
+        nt = r.get("threads_per_run", 1)
+        jobs = r.get("jobs")
         L.append(f"Settings: {sets}. Runs finished: {done} of {len(c['runs'])}; wall time "
-                 f"{'-' if wt is None else f'{wt:.0f} s'} a run (one thread).")
+                 f"{'-' if wt is None else f'{wt:.0f} s'} a run "
+                 f"({'one thread' if nt == 1 else f'{nt} threads'} a run"
+                 f"{'' if jobs is None else f', {jobs} at a time'}).")
         L += ["", "| measure | unit | mean | sd | least | largest | against | the paper's |",
               "|---|---|---|---|---|---|---|---|"]
         for key, m in c["measures"].items():
@@ -282,7 +289,8 @@ def cmd_validate(a) -> int:
     from app.settings import parse_sets
     cases = [x for x in (a.cases or "").split(",") if x] or None
     r = run_validation(quality=a.quality, repeat=a.repeat, jobs=a.jobs, scheduler=a.scheduler,
-                       cases=cases, sets=parse_sets(a.set), out=a.out)
+                       cases=cases, sets=parse_sets(a.set), out=a.out,
+                       threads=a.threads)
     print(f"wrote {os.path.join(a.out, 'validation.md')} and validation.json")
     return 0 if r["all_finished"] else 1
 
@@ -296,6 +304,8 @@ def add_validate_parser(sub):
                    "resolutions (hours)")
     v.add_argument("--repeat", type=int, default=None, help="runs a case (default 3)")
     v.add_argument("--jobs", type=int, default=2, help="runs at a time on this machine")
+    v.add_argument("--threads", type=int, default=1,
+                   help="Taichi CPU threads a run (default 1; a run's wall time is timed at it)")
     v.add_argument("--scheduler", metavar="ADDRESS", help="a Dask scheduler to run them on")
     v.add_argument("--cases", metavar="A,B", help=f"only these cases ({', '.join(case_names())})")
     v.add_argument("--set", action="append", metavar="KEY=VALUE",

@@ -102,3 +102,22 @@ def test_measures_come_from_finished_runs_only():
     assert ten["mean"] == pytest.approx(11.4) and ten["sd"] == 0.0
     assert t["G4_rms_depth_error_m"]["mean"] == pytest.approx(0.0575)
     assert t["G20_rms_depth_error_m"]["n"] == 0 and t["G20_rms_depth_error_m"]["mean"] is None
+
+
+def test_validate_threads_reach_every_run_and_the_table(tmp_path):
+    """`--threads N` is each run's Taichi thread count (the sill's 25-minute target is on two
+    threads), stated in validation.md's wall-time line; below 1 it is refused, naming it."""
+    from app.validate import CASES, plan_tasks, validation_markdown
+    from app.cli import main
+    tasks = plan_tasks(CASES, "quick", 2, {}, "unused", threads=2)
+    assert {t["threads"] for t in tasks} == {2}
+    assert {t["threads"] for t in plan_tasks(CASES, "quick", 1, {}, "unused")} == {1}
+    case = {"title": "t", "scene": "sill", "settings": {}, "measures": {}, "figures": [],
+            "runs": [{"status": "finished"}], "mean_wall_time_s": 1400.0}
+    r = {"quality": "paper", "repeat": 1, "git_revision": "x", "started": "now",
+         "wall_time_s": 1400.0, "perturbation_dx": 1e-6, "cases": {"sill": case}}
+    assert "1400 s a run (2 threads a run, 1 at a time)" in validation_markdown(
+        {**r, "threads_per_run": 2, "jobs": 1})
+    assert "(one thread a run)" in validation_markdown({**r, "jobs": None})
+    assert main(["validate", "--threads", "0", "--out", str(tmp_path / "v")]) == 2
+    assert not (tmp_path / "v").exists()
