@@ -57,6 +57,7 @@ class PressureCorrector:
                                   prm.free_surface_pressure == "extrapolated")
         self.p_known = state.p_known
         self.bulk_surface_velocity = prm.free_surface_velocity == "bulk"
+        self.normal_surface_gradient = prm.surface_pressure_gradient == "normal"
         if self.bulk_surface_velocity:
             self.v_bulk = ti.Vector.field(2, fp, shape=self.N)
         self.contacts = ti.field(ti.i32, shape=())
@@ -190,6 +191,25 @@ class PressureCorrector:
             gp, gq = Binv @ s, Binv @ sq
         return gp / rho0, gq / rho0, near_wall
 
+    @ti.func
+    def surface_normal(self, i):
+        """n_i = -grad C / |grad C|, grad C = sum_j V_j grad_i W_ij over every neighbour at r*
+        (walls and dummies fill the support as in the Dirichlet value's normal,
+        free_surface.py); 0 where grad C vanishes."""
+        h = self.h[None]
+        vol = self.mass[None] / self.rho0[None]
+        gc = ti.Vector([0.0, 0.0])
+        for k in range(self.nbr_count[i]):
+            j = self.nbr[i, k]
+            rij = self.xs[i] - self.xs[j]
+            r = rij.norm()
+            if r < 2.0 * h and r > 0.0 and self.alive[j] == 1:
+                gc += vol * dwdr_cubic(r, h) / r * rij
+        n = ti.Vector([0.0, 0.0])
+        if gc.norm() > 0.0:
+            n = -gc / gc.norm()
+        return n
+
     @ti.kernel
     def _corrector(self, dt: ti.f64, corrected: ti.i32, trapezoid: ti.i32):
         """u_{t+1} = u* - (1/rho) grad p dt; r_{t+1} = r_t + (u_{t+1} + u_t)/2 dt (eq. 19);
@@ -211,6 +231,16 @@ class PressureCorrector:
                 else:
                     gp, gq, near_wall = self.grad_p_symmetric(i, self.p, self.p_err,
                                                                     self.split_error)
+                if ti.static(self.normal_surface_gradient):
+                    # surface_pressure_gradient "normal": along a free surface p = 0, so the
+                    # gradient there is normal to it; the tangential part a cut support
+                    # leaves (the row below's pressure moved with the Dirichlet point) pulls
+                    # a surface particle toward its neighbour and pairs the surface row
+                    # (docs/pressure_field.md).  The velocity's gradient only: the
+                    # position correction's displacement keeps its tangential part.
+                    if self.free_surface[i] == 1:
+                        n = self.surface_normal(i)
+                        gp = gp.dot(n) * n
                 vnew = self.vs[i] - gp * dt
                 # Wall contact: a particle within `contact` of a wall or dummy particle loses
                 # the velocity component that closes the gap (an inelastic collision).  In

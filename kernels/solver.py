@@ -114,6 +114,10 @@ class SolverParams:
     # a free-surface particle's velocity after the corrector: its "own" (the paper) or the
     # kernel average of its non-surface fluid neighbours' ("bulk")
     free_surface_velocity: str = "own"
+    # the pressure gradient of a free-surface particle: "full" (the paper) or "normal" (its
+    # component along the surface normal only: p = 0 along the surface has no tangential
+    # gradient, and the tangential part the cut support leaves pairs the surface row)
+    surface_pressure_gradient: str = "full"
     cg_preconditioner: str = "multigrid"  # "multigrid" (kernels/multigrid.py), "jacobi" or "none"
     ppe_operator: str = "stored"    # the PPE product: "stored" rows or "matrix_free" (recomputed)
     max_neighbours: int = DEFAULT_MAX_NEIGHBOURS  # capacity of a particle's neighbour list

@@ -232,6 +232,11 @@ ENGINE_SETTINGS = {
                                   "of its fluid neighbours' that are not free surface (the "
                                   "velocity extrapolated across the surface; docs/pressure_field.md)",
                                   choices=["own", "bulk"]),
+    "surface_pressure_gradient": Spec("str", "the pressure gradient a free-surface particle "
+                                      "takes: full (the paper) or normal: only its component "
+                                      "along the surface normal n = -grad C/|grad C| (p = 0 "
+                                      "along a free surface has no tangential gradient; "
+                                      "docs/pressure_field.md)", choices=["full", "normal"]),
     "cg_preconditioner": Spec("str", "CG preconditioner: jacobi (1/diagonal), multigrid "
                               "(aggregation V-cycle on the background cells) or none",
                               choices=["jacobi", "multigrid", "none"]),
@@ -278,7 +283,7 @@ ENGINE_DEFAULTS = {
     "position_update": "trapezoid", "nu": 1.0e-6,
     "turbulence": "none", "smagorinsky_cs": 0.12, "wall_shear": "no_slip", "wall_roughness": 0.0, "t_end": 1.0, "output_interval": 0.1,
     "gauge_interval": 0.01, "log_every": 1, "precision": "f64", "n_dummy": 2,
-    "max_neighbours": 64, "particle_sort_interval": 0, "wall_contact": 0.75, "fluid_contact": 0.0, "fluid_contact_pairs": "all", "position_correction_limit": 0.1, "wall_hydrostatic_flux": False, "corrected_gradient_walls": "all", "symmetric_gradient_reference": "surface", "free_surface_mirror": False, "ppe_surface_density": "summation", "free_surface_velocity": "own", "cg_preconditioner": "multigrid", "ppe_operator": "stored",
+    "max_neighbours": 64, "particle_sort_interval": 0, "wall_contact": 0.75, "fluid_contact": 0.0, "fluid_contact_pairs": "all", "position_correction_limit": 0.1, "wall_hydrostatic_flux": False, "corrected_gradient_walls": "all", "symmetric_gradient_reference": "surface", "free_surface_mirror": False, "ppe_surface_density": "summation", "free_surface_velocity": "own", "surface_pressure_gradient": "full", "cg_preconditioner": "multigrid", "ppe_operator": "stored",
     "shifting": 0.0, "checkpoint_wall_s": 300.0, "fixed_dt_check": "cut", "checkpoint_interval": None,
     "pressure_probes": {}, "pressure_colour": "symmetric", "pressure_colour_max": None,
     "perturbation": 0.0, "seed": 0,
@@ -290,7 +295,7 @@ SOLVER_KEYS = ["h_over_dx", "dt", "courant", "viscous_coef", "dt_max", "surface_
                "free_surface_pressure", "negative_pressure", "pressure_gradient",
                "position_update", "nu", "turbulence", "smagorinsky_cs", "wall_shear", "wall_roughness", "precision", "max_neighbours", "particle_sort_interval", "wall_contact", "fluid_contact", "fluid_contact_pairs",
                "position_correction_limit", "wall_hydrostatic_flux", "corrected_gradient_walls", "symmetric_gradient_reference", "free_surface_mirror", "ppe_surface_density", "free_surface_velocity",
-               "cg_preconditioner", "ppe_operator", "shifting", "fixed_dt_check"]
+               "surface_pressure_gradient", "cg_preconditioner", "ppe_operator", "shifting", "fixed_dt_check"]
 
 
 class Scene:
