@@ -172,6 +172,72 @@ def test_hydrostatic_long_hold(tmp_path):
         assert abs(surface_elevation(x, st, s["dx"], h) - s["depth"]) < 0.25 * s["dx"]
 
 
+def test_tank_surface_row_holds_at_the_large_step(tmp_path):
+    """The tank at rest at a step of 0.005 s (0.11 sqrt(l0/g), 2,000 steps for 10 s) with the
+    surface particles' pressure gradient along their normal (surface_pressure_gradient
+    normal): the top row stays one row of 30, evenly spaced, and the water at rest.
+
+    With the full gradient (the paper's) the top row pairs: its particles' horizontal
+    positions are weakly anti-restored (the one-step map's largest eigenvalue 1.0052 at
+    dt 0.003 s, a real mode of the top row's horizontal positions, e-folding in 0.6 s; with
+    the normal gradient 1.0002, the tank's sloshing), and at dt 0.003 s its gaps went to
+    0.0-1.8 dx within 3 s and the row broke up by 4 s (0.18 m/s at 4.5 s).  Measured with
+    the normal gradient at dt_max 0.005 for 60 s (12,000 steps): gaps 0.88-1.02 dx, 30
+    surface particles throughout, the largest speed 0.013-0.016 m/s after the start's
+    0.08 m/s, interior error 0.42 % (docs/pressure_field.md, "The surface row pairs")."""
+    sc, s, summary, rd = run(tmp_path, "hydrostatic", threads=1, t_end=10.0, output_interval=1.0,
+                             surface_pressure_gradient="normal", surface_coef=0.0, dt_max=0.005)
+    assert_stable(sc, s, summary, rd, s["depth"])
+    assert summary["steps"] == 2000
+    t, v = rd.log["t"], rd.log["max_speed"]
+    assert v[t > 1.0].max() < 0.05 * math.sqrt(G * s["depth"])     # 0.099 m/s; measured 0.016
+    assert summary["metrics"]["pressure_rms_error"] < 0.01
+    from app.runner import load_snapshot
+    for f in rd.snapshot_files()[1:]:
+        st = load_snapshot(f)
+        fs = (st["kind"] == FLUID) & (st["free_surface"] == 1)
+        assert fs.sum() == round(s["tank_length"] / s["dx"])          # the top row, whole
+        gaps = np.diff(np.sort(st["x"][fs, 0])) / s["dx"]
+        assert gaps.min() > 0.75 and gaps.max() < 1.25, (st["t"], gaps.min(), gaps.max())
+
+
+@pytest.mark.parametrize("gradient", ["full", "normal"])
+def test_tank_one_step_map_surface_modes(gradient):
+    """Linear stability of the tank at rest (dx 0.04, 150 fluid particles, its defaults at a
+    step of 0.003 s) under one step: the eigenvalues of the Jacobian of (x, v) -> (x', v')
+    (tests/stability_helpers.py).  With the full pressure gradient on the surface particles
+    (the paper's) a real eigenvalue above 1 belongs to the top row's horizontal positions:
+    they pair (measured 1.0076, 80 % of the mode in the top row; at dx 0.02 1.0052).  With
+    surface_pressure_gradient normal no mode grows faster than the tank's sloshing, a complex
+    pair within 4e-4 of the unit circle (measured |lambda| 1.00038), and none is static."""
+    from app.runner import make_solver
+    from stability_helpers import one_step_jacobian
+    sc = get_scene("hydrostatic")
+    s = sc.resolve({"dx": 0.04, "surface_coef": 0.0, "cg_tol": 1e-12, "cg_max_iter": 5000,
+                    "surface_pressure_gradient": gradient})
+    solver, ps, _ = make_solver(sc, s, threads=1)
+    dt = 0.003
+    for _ in range(100):                      # past the start's transient (0.3 s)
+        solver.step(dt)
+    fluid = np.flatnonzero(solver.kind.to_numpy() == FLUID)
+    top = solver.x.to_numpy()[fluid, 1] > s["depth"] - s["dx"]
+    lam, vec = np.linalg.eig(one_step_jacobian(solver, dt, fluid))
+    # the static modes: eigenvalues on the real axis (a period of 2,000 steps or more)
+    static = np.flatnonzero(np.abs(lam.imag) < 3e-3)
+    if gradient == "full":
+        k = static[np.argmax(lam.real[static])]
+        w = np.abs(vec[:, k]) ** 2
+        nf = len(fluid)
+        per_particle = w[:2 * nf].reshape(-1, 2).sum(1) + w[2 * nf:].reshape(-1, 2).sum(1)
+        share_top = per_particle[top].sum() / per_particle.sum()
+        assert lam.real[k] > 1.004 and share_top > 0.6, (lam[k], share_top)
+    else:
+        # measured: no static mode at all (every eigenvalue 0.0089 or more off the real
+        # axis: each displacement is restored, as an oscillation)
+        assert np.all(lam.real[static] < 1.0005), lam[static]
+        assert np.abs(lam).max() < 1.001, np.abs(lam).max()
+
+
 SMALL_SILL = dict(flume_length=6.0, gate_x=1.0, reservoir_depth=0.3, sill_toe=2.0,
                   sill_base=1.0, sill_height=0.1, wall_height=0.5, gauges=[1.5, 5.0],
                   dx=0.02, t_end=1.0, output_interval=0.5)
