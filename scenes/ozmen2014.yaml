@@ -35,6 +35,11 @@ surface_coef: 0.0
 # water ends"): Table 1 6.67 +- 0.38 %, Table 2 7.61 +- 1.90 % at dx 0.014,
 # 3 runs (zero: 7.94 +- 0.84, 8.18 +- 1.44)
 free_surface_pressure: extrapolated
+# the surface particles' pressure gradient along their normal (docs/pressure_field.md, "The
+# surface row pairs"; 3 runs at dx 0.014: Table 1 7.15 +- 0.74 %, Table 2 5.89 +- 0.96 %,
+# against 6.67 +- 0.38 and 7.61 +- 1.90 % with the full gradient; at dx 0.03 19.4 +- 3.4 /
+# 13.0 +- 1.3 % against 22.1 +- 1.9 / 14.9 +- 2.2 %)
+surface_pressure_gradient: normal
 t_end: 9.5                # s (T = 59.5)
 output_interval: 0.25
 gauge_interval: 0.01
