@@ -81,7 +81,7 @@ CASES = [
                   "measured depths (scenes/data/sill_test_gauges_G4_G20.csv)"),
           Measure("G20_rms_depth_error_m", "G20 depth, RMS error", "m",
                   "measured depths (scenes/data/sill_test_gauges_G4_G20.csv)")] + PRESSURE_MEASURES,
-         cost_s={"quick": 300, "paper": 14400}),
+         cost_s={"quick": 300, "paper": 4600}),
 ]
 
 QUALITY_REPEAT = {"quick": 3, "paper": 3}

@@ -179,10 +179,13 @@ def test_run_mass_exact(scene, run):
 
 def test_pool_at_rest_before_bore(scene, run):
     """The pool is settled before t = 0 (settle_time 1 s: run alone, damped, velocities then
-    zeroed).  Measured at dx = 0.05 over the first 0.5 s (two runs): the pool's fastest
-    particle 0.044 and 0.045 m/s, 0.021 m/s over the flat bed, median <= 0.0044 m/s, none of
-    the 424 faster than 0.05 m/s in the snapshots (without settling: 0.43 m/s, 0.14 m/s over
-    the flat bed, 7 % faster than 0.05 m/s).  The front is then still 5 m from the sill.  Later
+    zeroed).  Measured at dx = 0.05 over the first 0.5 s at the scene's defaults (the position
+    correction at Courant 0.4, dt_max 0.002 s, the wall strips' flux; one 0.6 s run): the
+    pool's fastest particle 0.068 m/s, 0.026 m/s over the flat bed (at the 4 ms step of the
+    hump 0.265 and 0.078; eq. 17 at Courant 0.1, the earlier default, two runs: 0.044 and
+    0.045 m/s, 0.021 over the flat bed, median <= 0.0044 m/s, none of the 424 faster than
+    0.05 m/s in the snapshots; without settling: 0.43 m/s, 0.14 m/s over the flat bed, 7 %
+    faster than 0.05 m/s).  The front is then still 5 m from the sill.  Later
     the 3-particle-deep pool stirs up (a known defect, see the docstring of scenes/sill.py)."""
     s, out, summary, rd = run
     n_res = scene.reservoir_count(s)
