@@ -149,15 +149,20 @@ def test_sigterm_exit_code_and_finished_run_extended(tmp_path):
     proc.terminate()
     _, err = proc.communicate(timeout=120)
     assert proc.returncode == 128 + signal.SIGTERM, err
-    r = isph("resume", out, "--quiet", "--t-end", "0.3")
+    # where the stop came (the tank's step is 5 ms at dx 0.05: the run may be well past
+    # 0.05 s when the signal is handled; it stopped at 0.325 s once)
+    t_stop = log_t(out)
+    assert 0.05 <= t_stop < 5.0
+    t1, t2 = round(t_stop + 0.3, 3), round(t_stop + 0.4, 3)
+    r = isph("resume", out, "--quiet", "--t-end", str(t1))
     assert r.returncode == 0, r.stderr
     # a finished run is not resumed again without a later --t-end
     r = isph("resume", out, "--quiet")
     assert r.returncode == 2 and "t_end" in r.stderr
-    r = isph("resume", out, "--quiet", "--t-end", "0.4")
+    r = isph("resume", out, "--quiet", "--t-end", str(t2))
     assert r.returncode == 0, r.stderr
     t = np.array([float(row[1]) for row in rows(os.path.join(out, "log.csv"))[1:]])
-    assert np.all(np.diff(t) > 0) and t[-1] == pytest.approx(0.4, abs=0.01)
+    assert np.all(np.diff(t) > 0) and t[-1] == pytest.approx(t2, abs=0.01)
 
 
 def test_resume_refuses_folder_without_checkpoint(tmp_path):
