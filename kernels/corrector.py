@@ -27,7 +27,7 @@ class PressureCorrector:
     """u_{t+1}, r_{t+1} from u*, r* and p; the fluid's largest speed, kinetic energy and
     count as it goes."""
 
-    def __init__(self, state: ParticleState, grid: NeighbourGrid, params, ppe):
+    def __init__(self, state: ParticleState, grid: NeighbourGrid, params, ppe, surface=None):
         prm = params
         fp = state.fp
         self.N = state.N
@@ -58,6 +58,10 @@ class PressureCorrector:
         self.p_known = state.p_known
         self.bulk_surface_velocity = prm.free_surface_velocity == "bulk"
         self.normal_surface_gradient = prm.surface_pressure_gradient == "normal"
+        if self.normal_surface_gradient and surface is None:
+            raise ValueError("surface_pressure_gradient 'normal' needs the FreeSurface component "
+                             "(its surface_normal)")
+        self.surface = surface        # the free surface's normal (FreeSurface.surface_normal)
         if self.bulk_surface_velocity:
             self.v_bulk = ti.Vector.field(2, fp, shape=self.N)
         self.contacts = ti.field(ti.i32, shape=())
@@ -191,25 +195,6 @@ class PressureCorrector:
             gp, gq = Binv @ s, Binv @ sq
         return gp / rho0, gq / rho0, near_wall
 
-    @ti.func
-    def surface_normal(self, i):
-        """n_i = -grad C / |grad C|, grad C = sum_j V_j grad_i W_ij over every neighbour at r*
-        (walls and dummies fill the support as in the Dirichlet value's normal,
-        free_surface.py); 0 where grad C vanishes."""
-        h = self.h[None]
-        vol = self.mass[None] / self.rho0[None]
-        gc = ti.Vector([0.0, 0.0])
-        for k in range(self.nbr_count[i]):
-            j = self.nbr[i, k]
-            rij = self.xs[i] - self.xs[j]
-            r = rij.norm()
-            if r < 2.0 * h and r > 0.0 and self.alive[j] == 1:
-                gc += vol * dwdr_cubic(r, h) / r * rij
-        n = ti.Vector([0.0, 0.0])
-        if gc.norm() > 0.0:
-            n = -gc / gc.norm()
-        return n
-
     @ti.kernel
     def _corrector(self, dt: ti.f64, corrected: ti.i32, trapezoid: ti.i32):
         """u_{t+1} = u* - (1/rho) grad p dt; r_{t+1} = r_t + (u_{t+1} + u_t)/2 dt (eq. 19);
@@ -239,7 +224,7 @@ class PressureCorrector:
                     # (docs/pressure_field.md).  The velocity's gradient only: the
                     # position correction's displacement keeps its tangential part.
                     if self.free_surface[i] == 1:
-                        n = self.surface_normal(i)
+                        n = self.surface.surface_normal(i)
                         gp = gp.dot(n) * n
                 vnew = self.vs[i] - gp * dt
                 # Wall contact: a particle within `contact` of a wall or dummy particle loses

@@ -56,29 +56,41 @@ class FreeSurface:
         if self.extrapolate:
             self._extrapolated_surface_pressure()
 
+    @ti.func
+    def surface_normal(self, i):
+        """n_i = -grad C / |grad C|, grad C = sum_j V_j grad_i W_ij over every alive neighbour
+        within 2h at r* (wall and dummy particles fill the support like water); 0 where
+        grad C vanishes.  The Dirichlet value's normal here, and the corrector's for
+        surface_pressure_gradient "normal"."""
+        h = self.h[None]
+        vol = self.mass[None] / self.rho0[None]
+        gc = ti.Vector([0.0, 0.0])
+        for k in range(self.nbr_count[i]):
+            j = self.nbr[i, k]
+            rij = self.xs[i] - self.xs[j]
+            r = rij.norm()
+            if r < 2.0 * h and r > 0.0 and self.alive[j] == 1:
+                gc += vol * dwdr_cubic(r, h) / r * rij
+        n = ti.Vector([0.0, 0.0])
+        if gc.norm() > 0.0:
+            n = -gc / gc.norm()
+        return n
+
     @ti.kernel
     def _extrapolated_surface_pressure(self):
         """p_i = max(0, -delta rho0 n.g) on free-surface fluid, delta = dx/2,
         n = -grad C / |grad C|, grad C = sum_j V_j grad_i W_ij at r*; on dry wall particles
         the surface fluid's values extended hydrostatically; 0 elsewhere."""
         h, rho0 = self.h[None], self.rho0[None]
-        vol = self.mass[None] / rho0
         g = ti.Vector([0.0, -self.gravity[None]])
         delta = 0.5 * self.dx_f[None]
         for iq in range(self.N):
             i = self.order[iq]
             self.p_known[i] = 0.0
             if self.free_surface[i] == 1:
-                gc = ti.Vector([0.0, 0.0])
-                for k in range(self.nbr_count[i]):
-                    j = self.nbr[i, k]
-                    rij = self.xs[i] - self.xs[j]
-                    r = rij.norm()
-                    if r < 2.0 * h and r > 0.0 and self.alive[j] == 1:
-                        gc += vol * dwdr_cubic(r, h) / r * rij
-                if gc.norm() > 0.0:
-                    n = -gc / gc.norm()
-                    self.p_known[i] = ti.max(0.0, -delta * rho0 * n.dot(g))
+                # n = 0 where grad C vanishes: the value stays 0 there
+                n = self.surface_normal(i)
+                self.p_known[i] = ti.max(0.0, -delta * rho0 * n.dot(g))
         # a dry wall particle (no unknown) that surface fluid touches takes their values
         # extended hydrostatically to it (Adami, Hu & Adams 2012, eq. 27, a wall at rest),
         # p_w = max(0, sum_s W_ws (p_s + rho0 g (y_s - y_w)) / sum_s W_ws), 0 without one:

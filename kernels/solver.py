@@ -176,7 +176,7 @@ class ISPHSolver:
         self.ppe = PressurePoisson(st, self.grid, prm)
         self.linear_solver = ConjugateGradient(st, self.ppe, prm.cg_preconditioner,
                                                grid=self.grid)
-        self.corrector = PressureCorrector(st, self.grid, prm, self.ppe)
+        self.corrector = PressureCorrector(st, self.grid, prm, self.ppe, self.surface)
         self.shifting = ParticleShifting(st, self.grid, prm.shifting) if prm.shifting > 0 else None
         self.open_end = OpenEnd(st, ps.outlet_x) if ps.outlet_x is not None else None
         # what a step carries to the next, per particle (everything else is computed afresh)
