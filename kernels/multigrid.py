@@ -58,8 +58,9 @@ class CellMultigrid:
         self.N = n = state.N
         self.order = state.order      # the particle loops' visiting order (state.loop_order)
         self.xs, self.unknown = state.xs, state.unknown
-        self.diag, self.row_count = ppe.diag, ppe.row_count
-        self.row_col, self.row_coef = ppe.row_col, ppe.row_coef
+        self.diag = ppe.diag
+        # the PPE's compact rows (row i: csr_col/csr_coef[row_start[i] : row_start[i + 1]])
+        self.row_start, self.csr_col, self.csr_coef = ppe.row_start, ppe.csr_col, ppe.csr_coef
         self.row_apply = ppe.row_apply
         # the aggregates are the cells of the neighbour grid's last binning (at r_t, or at
         # r* where the list was rebuilt there)
@@ -119,11 +120,11 @@ class CellMultigrid:
                 ix, iy = ci % nx0, ci // nx0
                 acc = ti.Vector.zero(self.fp, STENCIL_SIZE)
                 acc[STENCIL_CENTRE] = self.diag[i]
-                for k in range(self.row_count[i]):
-                    cj = self.agg[self.row_col[i, k]]
+                for k in range(self.row_start[i], self.row_start[i + 1]):
+                    cj = self.agg[self.csr_col[k]]
                     ox, oy = cj % nx0 - ix, cj // nx0 - iy
                     if ti.abs(ox) <= STENCIL_REACH and ti.abs(oy) <= STENCIL_REACH:
-                        acc[self._stencil_slot(ox, oy)] -= self.row_coef[i, k]
+                        acc[self._stencil_slot(ox, oy)] -= self.csr_coef[k]
                     else:
                         self.dropped[None] += 1
                 for k in ti.static(range(STENCIL_SIZE)):
@@ -329,8 +330,8 @@ class CellMultigrid:
                     di = self.diag[i]
                     tc = t1[self.agg[i]]
                     apt = di * tc
-                    for k in range(self.row_count[i]):
-                        apt -= self.row_coef[i, k] * t1[self.agg[self.row_col[i, k]]]
+                    for k in range(self.row_start[i], self.row_start[i + 1]):
+                        apt -= self.csr_coef[k] * t1[self.agg[self.csr_col[k]]]
                     ui = self.z_fine[i] + th * tc + \
                         w * (rf[i] - self.az_fine[i] - th * apt) / di
                 uf[i] = ui

@@ -20,7 +20,7 @@ that is not a compression of the fluid.
 
 import taichi as ti
 
-from .capacity import PPE_ROW_EXTRA, WALL_DUMMY_CAPACITY
+from .capacity import CSR_MEAN_ROW_CAPACITY, PPE_ROW_EXTRA, WALL_DUMMY_CAPACITY
 from .neighbours import NeighbourGrid
 from .particles import DUMMY, FLUID, WALL
 from .sph_kernel import make_taichi_kernel_funcs
@@ -34,7 +34,8 @@ class PressurePoisson:
     """The PPE's rows (stored coefficients), their assembly with the dummy elimination, and
     the operator (A v)_i that the linear solver applies."""
 
-    def __init__(self, state: ParticleState, grid: NeighbourGrid, params):
+    def __init__(self, state: ParticleState, grid: NeighbourGrid, params,
+                 csr_mean_row_capacity: int = CSR_MEAN_ROW_CAPACITY):
         prm = params
         fp = state.fp
         n = self.N = state.N
@@ -65,6 +66,16 @@ class PressurePoisson:
         self.row_count = ti.field(ti.i32, shape=n)
         self.row_col = ti.field(ti.i32, shape=(n, self.max_row))
         self.row_coef = ti.field(fp, shape=(n, self.max_row))
+        # the rows compacted after the assembly (compressed sparse rows: row i's entries are
+        # csr_col/csr_coef[row_start[i] : row_start[i + 1]]), what every product reads.  The
+        # padded rows above keep max_row slots a row, so a pass over them strides 1.3 kB a row
+        # for ~220 bytes of entries; the compact rows are one contiguous stream (a product
+        # over 25,000 rows of 19 entries: 3.4-4.0 ms padded, 0.68 ms compact, 2 threads)
+        self.csr_mean_row_capacity = csr_mean_row_capacity
+        self.csr_capacity = csr_mean_row_capacity * n
+        self.row_start = ti.field(ti.i32, shape=n + 1)
+        self.csr_col = ti.field(ti.i32, shape=self.csr_capacity)
+        self.csr_coef = ti.field(fp, shape=self.csr_capacity)
         self.diag = ti.field(fp, shape=n)
         self.rhs = ti.field(fp, shape=n)
         self.dummy_compression = ti.field(fp, shape=n)   # on walls: their dummies' rho* - rho_t
@@ -121,9 +132,32 @@ class PressurePoisson:
         self.contract_dummies(self.nonzero_dirichlet, self.store_rows)
         if self.wall_flux:
             self.wall_hydrostatic_flux()
+        if self.store_rows:
+            self.compact_rows()
         if self.overflow[None]:
             self.overflow[None] = 0
             raise SolverError(f"PPE row overflow (more than {self.max_row} entries)")
+        if self.store_rows and self.row_start[self.N] > self.csr_capacity:
+            raise SolverError(
+                f"PPE rows overflow: {self.row_start[self.N]} entries, more than the "
+                f"{self.csr_capacity} ({self.csr_mean_row_capacity} a particle) the compact rows "
+                f"hold: the particles have clumped")
+
+    @ti.kernel
+    def compact_rows(self):
+        """The padded rows copied into the compact ones: row_start by a prefix sum of the
+        row counts (row_start[0] stays 0), then each row's entries (in their order).  Nothing
+        is copied past the capacity (assemble() then stops the step)."""
+        ti.loop_config(serialize=True)
+        for i in range(self.N):
+            self.row_start[i + 1] = self.row_start[i] + self.row_count[i]
+        for iq in range(self.N):
+            i = self.order[iq]
+            base = self.row_start[i]
+            if self.row_start[i + 1] <= self.csr_capacity:
+                for k in range(self.row_count[i]):
+                    self.csr_col[base + k] = self.row_col[i, k]
+                    self.csr_coef[base + k] = self.row_coef[i, k]
 
     @ti.func
     def ppe_coef(self, i, j, r):
@@ -371,10 +405,11 @@ class PressurePoisson:
 
     @ti.func
     def row_apply_stored(self, i, v: ti.template()):
-        """(A v)_i = diag_i v_i - sum_k coef_ik v_col(i,k) from the stored row."""
+        """(A v)_i = diag_i v_i - sum_k coef_ik v_col(i,k) from the stored row (its compact
+        copy: the same entries in the same order as row_col/row_coef)."""
         s = self.diag[i] * v[i]
-        for k in range(self.row_count[i]):
-            s -= self.row_coef[i, k] * v[self.row_col[i, k]]
+        for k in range(self.row_start[i], self.row_start[i + 1]):
+            s -= self.csr_coef[k] * v[self.csr_col[k]]
         return s
 
     @ti.func
