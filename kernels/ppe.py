@@ -148,8 +148,8 @@ class PressurePoisson:
         """The padded rows copied into the compact ones: row_start by a prefix sum of the
         row counts (row_start[0] stays 0), then each row's entries (in their order).  Nothing
         is copied past the capacity (assemble() then stops the step).  The prefix sum is one
-        serial task: ~0.1 ms at 25,000 particles on this CPU; on a GPU a parallel scan would
-        be the thing to measure against it."""
+        serial task over the particles (cheap on a CPU's one core; on a GPU a parallel scan
+        would be the thing to measure against it)."""
         ti.loop_config(serialize=True)
         for i in range(self.N):
             self.row_start[i + 1] = self.row_start[i] + self.row_count[i]
