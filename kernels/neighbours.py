@@ -12,6 +12,7 @@ import math
 import taichi as ti
 
 from .capacity import neighbour_capacity
+from .scan import ExclusiveScan
 from .state import (ParticleState, SolverError, scalar_field, set_when_placed,
                     write_pending_values)
 
@@ -39,6 +40,7 @@ class NeighbourGrid:
 
         self.cell_count = ti.field(ti.i32, shape=self.ncell)
         self.cell_start = ti.field(ti.i32, shape=self.ncell + 1)
+        self.cell_scan = ExclusiveScan(self.ncell)
         self.pcell = ti.field(ti.i32, shape=n)
         self.rank = ti.field(ti.i32, shape=n)
         self.sorted_idx = ti.field(ti.i32, shape=n)
@@ -77,9 +79,8 @@ class NeighbourGrid:
 
     @ti.kernel
     def _prefix_sum(self):
-        ti.loop_config(serialize=True)
-        for c in range(self.ncell):
-            self.cell_start[c + 1] = self.cell_start[c] + self.cell_count[c]
+        """cell_start: the exclusive prefix sum of the cells' counts (kernels/scan.py)."""
+        self.cell_scan.scan(self.cell_count, self.cell_start)
 
     @ti.kernel
     def _scatter_sorted(self):
@@ -154,7 +155,6 @@ class NeighbourGrid:
         copy, so the binning kernels are compiled once, whichever field `pos` is."""
         write_pending_values()
         self._take_positions(pos)
-        self.cell_start[0] = 0
         self._bin_particles(self.x_built)
         self._prefix_sum()
         self._scatter_sorted()

@@ -23,6 +23,7 @@ import taichi as ti
 from .capacity import CSR_MEAN_ROW_CAPACITY, PPE_ROW_EXTRA, WALL_DUMMY_CAPACITY
 from .neighbours import NeighbourGrid
 from .particles import DUMMY, FLUID, WALL
+from .scan import ExclusiveScan
 from .sph_kernel import make_taichi_kernel_funcs
 from .state import ParticleState, SolverError, lattice_density, scalar_field
 
@@ -74,6 +75,7 @@ class PressurePoisson:
         self.csr_mean_row_capacity = csr_mean_row_capacity
         self.csr_capacity = csr_mean_row_capacity * n
         self.row_start = ti.field(ti.i32, shape=n + 1)
+        self.row_scan = ExclusiveScan(n)
         self.csr_col = ti.field(ti.i32, shape=self.csr_capacity)
         self.csr_coef = ti.field(fp, shape=self.csr_capacity)
         self.diag = ti.field(fp, shape=n)
@@ -146,13 +148,10 @@ class PressurePoisson:
     @ti.kernel
     def compact_rows(self):
         """The padded rows copied into the compact ones: row_start by a prefix sum of the
-        row counts (row_start[0] stays 0), then each row's entries (in their order).  Nothing
-        is copied past the capacity (assemble() then stops the step).  The prefix sum is one
-        serial task over the particles (cheap on a CPU's one core; on a GPU a parallel scan
-        would be the thing to measure against it)."""
-        ti.loop_config(serialize=True)
-        for i in range(self.N):
-            self.row_start[i + 1] = self.row_start[i] + self.row_count[i]
+        row counts (kernels/scan.py: in blocks, parallel on every backend), then each row's
+        entries (in their order).  Nothing is copied past the capacity (assemble() then
+        stops the step)."""
+        self.row_scan.scan(self.row_count, self.row_start)
         for iq in range(self.N):
             i = self.order[iq]
             base = self.row_start[i]
