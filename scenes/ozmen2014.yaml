@@ -25,7 +25,7 @@ density_error_correction: position
 # the step: Courant 0.4, at most 0.004 s (3,253-3,278 steps against 5,280-5,306 at Courant
 # 0.25 with the engine's 0.002 s cap, which set most of those steps), the error's solve to
 # 1e-2 (13.6 CG iterations a step against 18.0); both tables within the spread of the
-# 0.25 runs (docs/speed_accuracy.md)
+# 0.25 runs (docs/speed_accuracy_2026-12-17.md)
 courant: 0.4
 dt_max: 0.004
 error_cg_tol: 0.01
