@@ -2,11 +2,11 @@
 rows), as a blocked scan that runs in parallel on every backend.
 
 A single serial loop over n counts is cheap on one CPU core (0.013 ms for the hump's 8,000
-rows) but on a GPU it is one thread walking the whole array.  The blocked form (Blelloch's
-"reduce, scan the block sums, scan within the blocks", with a serial loop inside a block) does
-n/B + B + n/B work on its longest path: B = sqrt(n) rounded up to a multiple of 32 makes that
-about 3 sqrt(n) (3,000 for a million rows) and keeps the result the serial loop's, integers
-added in the same order within a block.
+rows) but on a GPU it is one thread walking the whole array.  The blocked form (reduce each
+block, scan the block sums, scan each block from its start; a serial loop inside a block) has
+B + n/B + B additions on its longest path: B = sqrt(n) rounded up to a multiple of 32 makes
+that about 3 sqrt(n) (3,000 for a million rows), and the result is the serial loop's exactly
+(integers).
 """
 
 import math
