@@ -3,8 +3,9 @@
 Particles are binned by a counting sort (count per cell, prefix sum, scatter); each alive
 particle's list holds every alive j != i within r_list = 2h + skin (a Verlet list: it stays
 valid while no particle has moved more than skin/2, so `ensure` builds it again only when a
-particle has moved that far since the last build, or a particle was added or removed).  The grid spans the particle set's
-domain; a particle outside it (or NaN) has escaped, which stops the step.
+particle has moved that far since the last build, or a particle was added; one that left, at
+an open end, is taken out of the lists instead: `drop_departed`).  The grid spans the
+particle set's domain; a particle outside it (or NaN) has escaped, which stops the step.
 """
 
 import math
@@ -129,6 +130,34 @@ class NeighbourGrid:
                     m = ti.math.inf
                 ti.atomic_max(d, ti.cast(m, ti.f64))
         return d
+
+    @ti.kernel
+    def _drop_departed(self):
+        """The particles that left since the last build (alive 0, alive_built 1) taken out of
+        every list, the others' order kept; they count as not built from now on."""
+        for iq in range(self.N):
+            i = self.order[iq]
+            if self.alive[i] == 1:
+                n = self.nbr_count[i]
+                keep = 0
+                for k in range(n):
+                    j = self.nbr[i, k]
+                    if self.alive[j] == 1:
+                        self.nbr[i, keep] = j
+                        keep += 1
+                self.nbr_count[i] = keep
+        for iq in range(self.N):
+            i = self.order[iq]
+            if self.alive[i] == 0 and self.alive_built[i] == 1:
+                self.nbr_count[i] = 0
+                self.alive_built[i] = 0
+
+    def drop_departed(self):
+        """After particles have left (the open end): the lists without them, still valid
+        where they were (no pair appears when a particle goes), so `ensure` need not build
+        them again.  A particle added since the build still makes it build."""
+        if self.built:
+            self._drop_departed()
 
     def covers(self, pos) -> bool:
         """Whether the last build's lists still hold every pair within 2h at `pos`."""

@@ -478,6 +478,8 @@ class ISPHSolver:
         if self.open_end is not None:   # open end: what passed it leaves before anyone looks
             removed_now = self.open_end.remove_outflow()
             self.removed_total += removed_now
+            if removed_now:       # out of the lists, which then still cover r_(t+1)
+                self.grid.drop_departed()
         self.last_accel = float(self.predictor.max_acc[None])
         self.last_vmax = vmax
         self.t += dt

@@ -215,6 +215,38 @@ def test_neighbour_list_is_kept_while_it_covers(ti_debug):
         grid.ensure(st.x)
 
 
+def test_departed_particles_leave_the_lists_without_a_build(ti_debug):
+    # Law (drop_departed, the open end): a particle that leaves is taken out of every list,
+    # each list keeping its order (a subsequence of the one built); the lists then equal a
+    # fresh build's pairs among the particles still there, so `ensure` keeps them.  A
+    # particle that comes back (added) still makes it build.
+    from kernels.neighbours import NeighbourGrid
+    x0, prm, st, grid = _lattice_state(16)
+    n = len(x0)
+    fresh = NeighbourGrid(st, grid.domain, prm.skin_over_dx, prm.max_neighbours)
+    grid.build(st.x)
+    builds = grid.builds
+    before = [list(r[:c]) for r, c in zip(grid.nbr.to_numpy(), grid.nbr_count.to_numpy())]
+    gone = [3, 40, 41, 120, 200]
+    alive = st.alive.to_numpy()
+    alive[gone] = 0
+    st.alive.from_numpy(alive)
+    grid.drop_departed()
+    cnt, nbr = grid.nbr_count.to_numpy(), grid.nbr.to_numpy()
+    assert all(cnt[g] == 0 for g in gone)
+    for i in range(n):
+        if alive[i]:
+            assert list(nbr[i, :cnt[i]]) == [j for j in before[i] if alive[j]]
+    assert sum(len(b) for b in before) - cnt.sum() > 5 * 20      # a real removal
+    assert grid.ensure(st.x) is False and grid.builds == builds
+    fresh.build(st.x)
+    fc, fn = fresh.nbr_count.to_numpy(), fresh.nbr.to_numpy()
+    assert all(set(nbr[i, :cnt[i]]) == set(fn[i, :fc[i]]) for i in range(n))
+    alive[40] = 1                                                # one comes back
+    st.alive.from_numpy(alive)
+    assert grid.ensure(st.x) is True and grid.builds == builds + 1
+
+
 def test_a_solver_takes_one_snode_tree(ti_debug):
     # Taichi allows 512 SNode trees a runtime, and writing a field closes the tree being
     # filled: written one by one at construction, a solver's constants took ~26 trees and the
