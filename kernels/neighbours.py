@@ -134,7 +134,8 @@ class NeighbourGrid:
     @ti.kernel
     def _drop_departed(self):
         """The particles that left since the last build (alive 0, alive_built 1) taken out of
-        every list, the others' order kept; they count as not built from now on."""
+        every list, the others' order kept, and marked as not alive at the build (so that
+        `covers` compares the alive flags after the drop)."""
         for iq in range(self.N):
             i = self.order[iq]
             if self.alive[i] == 1:

@@ -20,8 +20,9 @@ def _source_position(ctx, node) -> str:
 def use_fast_source_positions() -> bool:
     """Taichi 1.7's front end formats a position message for every AST node it turns into IR
     (its src_info_guard, kept for an error's report), by textwrap, before a kernel is looked
-    up in the offline cache: on the hump's first step (kernels cached) 56,000 messages, 3.0 of
-    the step's 7.6 s.  The message is only read when compilation fails; this one names the
+    up in the offline cache: 56,000 messages on the hump's first step, whose kernels then took
+    4.3-5.5 s to materialise (kernels cached), 1.9-2.6 s with this one.  The message is only
+    read when compilation fails; this one names the
     same file, line, function and source line without the wrapping.  Applied on Taichi 1.7
     only (the private hook it replaces is 1.7's); returns whether it was applied."""
     from taichi.lang.ast import ast_transformer_utils as utils
