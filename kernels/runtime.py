@@ -22,9 +22,9 @@ def use_fast_source_positions() -> bool:
     (its src_info_guard, kept for an error's report), by textwrap, before a kernel is looked
     up in the offline cache: 56,000 messages on the hump's first step, whose kernels then took
     4.3-5.5 s to materialise (kernels cached), 1.9-2.6 s with this one.  The message is only
-    read when compilation fails; this one names the
-    same file, line, function and source line without the wrapping.  Applied on Taichi 1.7
-    only (the private hook it replaces is 1.7's); returns whether it was applied."""
+    read when compilation fails; this one names the same file, line, function and source
+    line without the wrapping.  Applied on Taichi 1.7 only (the private hook it replaces is
+    1.7's); returns whether it was applied."""
     from taichi.lang.ast import ast_transformer_utils as utils
     ctx_cls = getattr(utils, "ASTTransformerContext", None)
     if tuple(ti.__version__[:2]) != (1, 7) or ctx_cls is None or \

@@ -17,6 +17,7 @@ def test_a_compile_error_still_names_the_file_line_and_source(ti_debug):
     # Invariant: a kernel that fails to compile reports where, as Taichi's own message does:
     # this file, the line of the faulty statement, the function and the statement's text
     import taichi as ti
+    from taichi.lang.exception import TaichiCompilationError
     f = ti.field(ti.f64, shape=4)
 
     @ti.kernel
@@ -24,7 +25,7 @@ def test_a_compile_error_still_names_the_file_line_and_source(ti_debug):
         for i in range(4):
             f[i] = undefined_name_here * 2.0  # noqa: F821
 
-    with pytest.raises(Exception) as err:
+    with pytest.raises(TaichiCompilationError) as err:
         broken()
     msg = str(err.value)
     assert "undefined_name_here" in msg
