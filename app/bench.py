@@ -14,8 +14,7 @@ PAPER_DAMBREAK = {"column_width": 4.65, "column_height": 0.25, "tank_length": 8.
                   "tank_height": 0.3, "gauges": [],
                   # the scheme the bench's figures were taken with (the paper's, the dam
                   # break's defaults until 2026-12-17), so that they compare across revisions
-                  "density_error_correction": "velocity", "courant": 0.1,
-                  "surface_coef": 0.02, "dt_max": 0.002, "error_cg_tol": 0.0}
+                  "scheme": "paper"}
 
 
 def bench_case(dx, steps, arch="cpu", threads=None, cg_tol=1e-6, warmup=5, precision="f64",

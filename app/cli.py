@@ -73,14 +73,14 @@ def cmd_resume(a):
 
 
 def cmd_scenes(a):
-    from scenes.base import ENGINE_SETTINGS
+    from scenes.base import SHARED_SETTINGS
     for name in scene_names():
         sc = get_scene(name)
         d = sc.defaults()
         print(f"{name}: {sc.description}")
         if a.verbose:
             for k, spec in sc.spec().items():
-                shared = " (shared)" if k in ENGINE_SETTINGS and k not in sc.settings else ""
+                shared = " (shared)" if k in SHARED_SETTINGS and k not in sc.settings else ""
                 print(f"    {k} = {d.get(k)!r}  [{spec.describe()}] {spec.help}{shared}")
         else:
             own = ", ".join(f"{k}={d.get(k)!r}" for k in sc.settings)

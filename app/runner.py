@@ -19,7 +19,6 @@ from app.report_context import ReportContext
 from app.output import CsvStream, read_csv, snapshot_arrays, write_json, write_npz, write_yaml
 from app.simulation import BlowUp, IterationInterval, Simulation, TimeInterval, WallInterval
 from kernels.particles import FLUID
-from scenes.base import SOLVER_KEYS
 
 LOG_COLUMNS = ["step", "t", "dt", "cg_iterations", "cg_residual", "cg_converged", "n_fluid",
                "n_free_surface", "max_speed", "kinetic_energy", "wall_s", "removed", "removed_mass"]
@@ -93,8 +92,9 @@ def make_solver(scene, s: dict, arch: str = "cpu", threads: int | None = None, d
     ps = scene.create_particles(s)
     perturb_fluid(ps, s.get("perturbation", 0.0), s.get("seed", 0))
     used = init_taichi(arch=arch, precision=s["precision"], debug=debug, threads=threads)
+    from kernels.settings import solver_arguments
     from kernels.solver import ISPHSolver, SolverParams
-    prm = SolverParams(**{k: s[k] for k in SOLVER_KEYS})
+    prm = SolverParams(**solver_arguments(s))
     return ISPHSolver(ps, prm), ps, used
 
 

@@ -58,8 +58,7 @@ class FluidContact:
         self.x, self.xs, self.vs = state.x, state.xs, state.vs
         self.kind, self.alive = state.kind, state.alive
         self.free_surface = state.free_surface
-        self.pairs = ti.field(ti.i32, shape=())
-        self.pairs[None] = self.PAIRS[pairs]
+        self.pairs = scalar_field(ti.i32, self.PAIRS[pairs])   # written with the solver's constants
         self.nbr_count, self.nbr = grid.nbr_count, grid.nbr
         self.distance = scalar_field(fp, fluid_contact * state.dx)
         self.dv = ti.Vector.field(2, fp, shape=state.N)

@@ -2,25 +2,21 @@
 
     u_{t+1} = u* - (1/rho) grad p dt,   r_{t+1} = r_t + (u_{t+1} + u_t)/2 dt  (eq. 19)
 
-(or r* + du** dt, the positions the PPE made density-invariant: position_update "projected"),
-with the pressure gradient of eq. 7 (symmetric), the kernel-corrected one of Bonet & Lok, or
-a hybrid (corrected on free-surface particles only), and a wall-contact guard.  Where the
-free surface carries a Dirichlet value other than 0 (free_surface_pressure extrapolated), the
-symmetric form takes that value as its reference under the surface
-(symmetric_gradient_reference "surface"; docs/pressure_field.md).
+(r* + du** dt for a particle the wall contact stopped), with the pressure gradient of eq. 7
+(symmetric) in the water and the kernel-corrected one of Bonet & Lok on free-surface
+particles, and a wall-contact guard.  Where the free surface carries a Dirichlet value other
+than 0 (free_surface_pressure extrapolated), the symmetric form takes that value as its
+reference under the surface (docs/method.md, "Where the code departs from the paper").
 """
 
 import taichi as ti
 
 from .neighbours import NeighbourGrid
-from .particles import DUMMY, FLUID
+from .particles import FLUID
 from .sph_kernel import make_taichi_kernel_funcs
 from .state import ParticleState, scalar_field
 
 w_cubic, dwdr_cubic = make_taichi_kernel_funcs()
-
-PRESSURE_GRADIENTS = {"symmetric": 0, "corrected": 1, "hybrid": 2}
-
 
 @ti.data_oriented
 class PressureCorrector:
@@ -32,8 +28,6 @@ class PressureCorrector:
         fp = state.fp
         self.N = state.N
         self.order = state.order      # the particle loops' visiting order (state.loop_order)
-        self.gradient = PRESSURE_GRADIENTS[prm.pressure_gradient]
-        self.trapezoid = 1 if prm.position_update == "trapezoid" else 0
         self.h, self.mass, self.rho0 = state.h, state.mass, state.rho0
         self.x, self.v, self.xs, self.vs = state.x, state.v, state.xs, state.vs
         self.p, self.rho_star = state.p, state.rho_star
@@ -45,25 +39,16 @@ class PressureCorrector:
         # (without it the gradient of p_err is not taken: p stands in as the second field)
         self.p_err = ppe.p_err if self.split_error else state.p
         self.contact = scalar_field(fp, prm.wall_contact * state.dx)
-        # the corrected gradient's sums over wall and dummy particles: "all", or "wet" only
-        # (a dry wall's p = 0 above the waterline is not the pressure's linear extension)
-        self.wet_walls_only = scalar_field(ti.i32, 1 if prm.corrected_gradient_walls == "wet" else 0)
-        self.unknown = state.unknown
-        self.wall_of = state.wall_of
         # the symmetric gradient's reference where the surface cuts the support: the
         # surface particles' Dirichlet value (only differs from the paper's 0 with a
         # non-zero Dirichlet value, free_surface_pressure extrapolated)
-        self.surface_reference = (prm.symmetric_gradient_reference == "surface" and
-                                  prm.free_surface_pressure == "extrapolated")
+        self.surface_reference = prm.free_surface_pressure == "extrapolated"
         self.p_known = state.p_known
-        self.bulk_surface_velocity = prm.free_surface_velocity == "bulk"
         self.normal_surface_gradient = prm.surface_pressure_gradient == "normal"
         if self.normal_surface_gradient and surface is None:
             raise ValueError("surface_pressure_gradient 'normal' needs the FreeSurface component "
                              "(its surface_normal)")
         self.surface = surface        # the free surface's normal (FreeSurface.surface_normal)
-        if self.bulk_surface_velocity:
-            self.v_bulk = ti.Vector.field(2, fp, shape=self.N)
         self.contacts = ti.field(ti.i32, shape=())
         # the position correction's displacement: its largest length in one step (0: none),
         # and how many times (particle-steps) the guard or the limit held it
@@ -76,42 +61,8 @@ class PressureCorrector:
 
     def correct(self, dt: float) -> float:
         """The corrector; returns the largest fluid speed."""
-        self._corrector(dt, self.gradient, self.trapezoid)
-        if self.bulk_surface_velocity:
-            self._bulk_surface_velocity()
-            self.fluid_stats()          # the largest speed and the energy of the velocities kept
+        self._corrector(dt)
         return float(self.max_speed[None])
-
-    @ti.kernel
-    def _bulk_surface_velocity(self):
-        """free_surface_velocity "bulk": u_i = sum_j W_ij u_j / sum_j W_ij over the fluid
-        neighbours j within 2h that are not free surface, on every free-surface particle
-        that has any (its own velocity otherwise).  A free-surface particle has no
-        divergence constraint (p = 0 is imposed on it), and with the position correction
-        nothing ties its velocity to the lattice: displaced, it is put back in position only,
-        and its velocity integrates every force defect it meets (docs/pressure_field.md).
-        The water below the surface is held by the projection; the surface takes its
-        velocity, as grid methods extrapolate the velocity across the free surface."""
-        h = self.h[None]
-        for iq in range(self.N):
-            i = self.order[iq]
-            self.v_bulk[i] = self.v[i]
-            if self.alive[i] == 1 and self.kind[i] == FLUID and self.free_surface[i] == 1:
-                sw = 0.0
-                su = ti.Vector([0.0, 0.0])
-                for k in range(self.nbr_count[i]):
-                    j = self.nbr[i, k]
-                    if self.kind[j] == FLUID and self.alive[j] == 1 and self.free_surface[j] == 0:
-                        r = (self.xs[i] - self.xs[j]).norm()
-                        if r < 2.0 * h:
-                            w = w_cubic(r, h)
-                            sw += w
-                            su += w * self.v[j]
-                if sw > 0.0:
-                    self.v_bulk[i] = su / sw
-        for iq in range(self.N):
-            i = self.order[iq]
-            self.v[i] = self.v_bulk[i]
 
     @ti.func
     def grad_p_symmetric(self, i, p: ti.template(), q: ti.template(), both: ti.template()):
@@ -173,14 +124,7 @@ class PressureCorrector:
             j = self.nbr[i, k]
             rij = self.xs[i] - self.xs[j]
             r = rij.norm()
-            use = 1
-            if self.wet_walls_only[None] == 1 and self.kind[j] != FLUID:
-                w = j
-                if self.kind[j] == DUMMY:
-                    w = self.wall_of[j]
-                if self.unknown[w] == 0:
-                    use = 0
-            if r < 2.0 * h and r > 0.0 and self.alive[j] == 1 and use == 1:
+            if r < 2.0 * h and r > 0.0 and self.alive[j] == 1:
                 gw = dwdr_cubic(r, h) / r * rij
                 s += vol * (p[j] - p[i]) * gw
                 if ti.static(both):
@@ -196,7 +140,7 @@ class PressureCorrector:
         return gp / rho0, gq / rho0, near_wall
 
     @ti.kernel
-    def _corrector(self, dt: ti.f64, corrected: ti.i32, trapezoid: ti.i32):
+    def _corrector(self, dt: ti.f64):
         """u_{t+1} = u* - (1/rho) grad p dt; r_{t+1} = r_t + (u_{t+1} + u_t)/2 dt (eq. 19);
         with the position correction also r_{t+1} -= dt^2 (1/rho) grad p_err (both gradients
         in one pass over the neighbours)."""
@@ -210,7 +154,10 @@ class PressureCorrector:
                 gp = ti.Vector([0.0, 0.0])
                 gq = ti.Vector([0.0, 0.0])
                 near_wall = 0
-                if corrected == 1 or (corrected == 2 and self.free_surface[i] == 1):
+                # the support cut by the free surface: the corrected form (a compound
+                # condition: with the plain field test Taichi 1.7's IR verifier rejects the
+                # two branches' tuple returns)
+                if self.free_surface[i] == 1 and self.kind[i] == FLUID:
                     gp, gq, near_wall = self.grad_p_corrected(i, self.p, self.p_err,
                                                                     self.split_error)
                 else:
@@ -258,7 +205,7 @@ class PressureCorrector:
                                         held = 1
                 if hit == 1:
                     self.contacts[None] += 1
-                if trapezoid == 1 and hit == 0:     # eq. 19 as printed
+                if hit == 0:     # eq. 19 as printed
                     self.x[i] = self.x[i] + 0.5 * (vnew + self.v[i]) * dt
                 else:                  # r* + du** dt: the positions the PPE made density-invariant
                     self.x[i] = self.x[i] + vnew * dt

@@ -1,8 +1,7 @@
 """Step 4 (method.md): the free surface and the particles that carry a PPE unknown.
 
 A fluid particle is free surface (Dirichlet p = 0) where its predicted density rho* is below
-beta rho0 (the paper's test, beta = 0.97), optionally also where the divergence of position
-falls below a threshold.  A wall particle carries an unknown while fluid lies within 2h of
+beta rho0 (the paper's test, beta = 0.97).  A wall particle carries an unknown while fluid lies within 2h of
 it and its own density shows no cut support (a wall at the waterline is free surface too).
 
 The Dirichlet value of a free-surface particle (`free_surface_pressure`): "zero" (the paper)
@@ -43,7 +42,6 @@ class FreeSurface:
         self.free_surface, self.unknown = state.free_surface, state.unknown
         self.nbr_count, self.nbr = grid.nbr_count, grid.nbr
         self.beta = scalar_field(fp, prm.beta)
-        self.fs_divr = scalar_field(fp, prm.fs_position_divergence or 0.0)
         self.wet_by_surface = scalar_field(ti.i32, 1 if prm.wall_wet_by_surface else 0)
         self.n_fs = ti.field(ti.i32, shape=())
         self.extrapolate = 1 if prm.free_surface_pressure == "extrapolated" else 0
@@ -125,20 +123,7 @@ class FreeSurface:
             self.unknown[i] = 0
             self.free_surface[i] = 0
             if self.alive[i] == 1 and self.kind[i] == FLUID:
-                # divergence of position, sum_j V_j (r_j - r_i).grad_i W_ij: 2 in the bulk in
-                # 2D, about 1 on a surface; a safeguard for a surface layer that has been
-                # pressed into the layer below (its density then reads as bulk)
-                # (divr >= 0 always, so with the test off, fs_divr = 0, its pass is skipped)
-                divr = 0.0
-                if self.fs_divr[None] > 0.0:
-                    vol = self.mass[None] / self.rho0[None]
-                    for k in range(self.nbr_count[i]):
-                        j = self.nbr[i, k]
-                        rij = self.xs[i] - self.xs[j]
-                        r = rij.norm()
-                        if r < 2.0 * h and r > 0.0:
-                            divr += -vol * r * dwdr_cubic(r, h)
-                if self.rho_star[i] < self.beta[None] * self.rho0[None] or divr < self.fs_divr[None]:
+                if self.rho_star[i] < self.beta[None] * self.rho0[None]:
                     self.free_surface[i] = 1
                     self.n_fs[None] += 1
                 else:

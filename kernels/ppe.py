@@ -50,14 +50,6 @@ class PressurePoisson:
         self.rho_of = state.rho_of
         self.nbr_count, self.nbr = grid.nbr_count, grid.nbr
 
-        self.alpha = scalar_field(fp, prm.density_relaxation)
-
-        # "density": eq. 17's rho* - rho_t; "divergence": -rho0 dt div u* (see assemble_rows)
-        # near the free surface: the fraction of an expansion carried into the source
-        self.near_surface_expansion = scalar_field(fp, prm.near_surface_expansion)
-        # ... at most the deficit a particle that carries an unknown can have, (1 - beta) rho0
-        self.expansion_floor = scalar_field(fp, -(1.0 - prm.beta) * prm.rho0)
-        self.divergence_source = 1 if prm.ppe_source == "divergence" else 0
         # Dirichlet values other than 0 (an extrapolated free surface) enter the rows
         self.nonzero_dirichlet = 1 if prm.free_surface_pressure == "extrapolated" else 0
         self.p_known, self.vs = state.p_known, state.vs
@@ -89,8 +81,6 @@ class PressurePoisson:
             self.p_err = ti.field(fp, shape=n)       # also the warm start of the next error solve
         self.overflow = ti.field(ti.i32, shape=())
         self.wall_flux = prm.wall_hydrostatic_flux
-        self.surface_mirror = prm.free_surface_mirror
-        self.surface_reference_density = prm.ppe_surface_density == "reference"
         self.gravity = state.gravity
         # the operator: "stored" rows (the coefficients above) or "matrix_free", recomputed
         # from the positions in every product (the rows are still stored where the
@@ -130,7 +120,7 @@ class PressurePoisson:
     def assemble(self, dt: float):
         """The rows for this step (needs rho, rho*, the classification, the list at r*)."""
         self.compress_dummies()
-        self.assemble_rows(dt, self.divergence_source, self.nonzero_dirichlet, self.store_rows)
+        self.assemble_rows(dt, self.nonzero_dirichlet, self.store_rows)
         self.contract_dummies(self.nonzero_dirichlet, self.store_rows)
         if self.wall_flux:
             self.wall_hydrostatic_flux()
@@ -165,20 +155,9 @@ class PressurePoisson:
         """V_i m_j 8/(rho_i + rho_j)^2 (-r_ij . grad W)/(r^2 + eta^2): Shao & Lo Laplacian
         (eq. 17) times -V_i, so that the matrix is symmetric positive definite."""
         m = self.mass[None]
-        rs = self.pair_density(i) + self.pair_density(j)
+        rs = self.rho_of(i, self.rho_star) + self.rho_of(j, self.rho_star)
         return (m * m / self.rho0[None]) * 8.0 / (rs * rs) * \
             (-r * dwdr_cubic(r, self.h[None])) / (r * r + self.eta2[None])
-
-    @ti.func
-    def pair_density(self, j):
-        """The density of j in the PPE's coefficients: rho*_j (rho0 on walls), or rho0 for a
-        free-surface particle with ppe_surface_density "reference" (its summation density
-        is low because its support is cut, not because the water there is lighter)."""
-        r = self.rho_of(j, self.rho_star)
-        if ti.static(self.surface_reference_density):
-            if self.free_surface[j] == 1:
-                r = self.rho0[None]
-        return r
 
     @ti.kernel
     def compress_dummies(self):
@@ -199,26 +178,8 @@ class PressurePoisson:
                             w_cubic((self.x[i] - self.x[j]).norm(), h)
                         self.dummy_compression[self.wall_of[j]] += m * dw
 
-    @ti.func
-    def velocity_divergence(self, i):
-        """div u*_i = sum_j V_j (u*_j - u*_i).grad_i W_ij at r* (walls and dummies at rest):
-        the difference form, exact (0) for a uniform field even where the support is cut."""
-        h = self.h[None]
-        d = 0.0
-        for k in range(self.nbr_count[i]):
-            j = self.nbr[i, k]
-            rij = self.xs[i] - self.xs[j]
-            r = rij.norm()
-            if r < 2.0 * h and r > 0.0 and self.alive[j] == 1:
-                uj = ti.Vector([0.0, 0.0])
-                if self.kind[j] == FLUID:
-                    uj = self.vs[j]
-                d += (self.mass[None] / self.rho_of(j, self.rho)) * \
-                    (uj - self.vs[i]).dot(dwdr_cubic(r, h) / r * rij)
-        return d
-
     @ti.kernel
-    def assemble_rows(self, dt: ti.f64, divergence: ti.i32, dirichlet: ti.i32, store: ti.i32):
+    def assemble_rows(self, dt: ti.f64, dirichlet: ti.i32, store: ti.i32):
         """PPE rows: diag_i p_i - sum_col coef p_col = rhs_i.  A neighbour without an
         unknown moves to the right-hand side with its Dirichlet value (with `dirichlet`)."""
         h, rho0 = self.h[None], self.rho0[None]
@@ -260,15 +221,6 @@ class PressurePoisson:
                                 col = j
                             elif dirichlet == 1:
                                 rhs += a * self.p_known[j]
-                            if ti.static(self.surface_mirror) and self.kind[j] == FLUID and \
-                                    self.free_surface[j] == 1 and 2.0 * r < 2.0 * h:
-                                # the support cut by the free surface: the point beyond the
-                                # surface particle j, v = 2 r_j - r_i, with the value of the
-                                # linear extension through p_j, p_v = 2 p_j - p_i
-                                a2 = self.ppe_coef(i, j, 2.0 * r)   # the pair (i, j) at the distance of v
-                                diag += 2.0 * a2
-                                if dirichlet == 1:
-                                    rhs += 2.0 * a2 * self.p_known[j]
                         if col >= 0 and store == 1:
                             if cnt < self.max_row:
                                 self.row_col[i, cnt] = col
@@ -277,39 +229,28 @@ class PressurePoisson:
                                 self.overflow[None] = 1
                             cnt += 1
                 # eq. 17 source (rho* - rho0)/(rho0 dt^2), split as the compression of this
-                # step (rho* - rho_t) plus alpha times the error carried in (rho_t - rho0);
-                # alpha = 1 is the paper's density-invariant source exactly
+                # step (rho* - rho_t) plus the error carried in (rho_t - rho0)
                 # (the carried error is measured from the lattice density, so that water at
                 # rest on a lattice has no source)
                 # Near the free surface (a free-surface particle within 2h) part of the density
                 # deficit is the cut kernel support, not an expansion: there a compression is
-                # corrected whole and an expansion by the fraction near_surface_expansion (0:
-                # not at all, the old rule), at most (1 - beta) rho0, the deficit of a particle
-                # not on the surface.  The old rule's kink at the rest state gives a tank at
-                # rest a growing mode (docs/pressure_field.md: with the surface frozen it blew
-                # up at dt 0.002 s; with the expansion corrected whole it stays at rest).
+                # corrected and an expansion is not (correcting a share of it was measured and
+                # not kept: docs/notes/2026-12-22_removed_options.md).
                 err = self.rho[i] - self.rho_lattice[None]
                 if self.kind[i] == WALL:
                     err = ti.max(err, 0.0)
                 elif near_fs == 1 and err < 0.0:
-                    err = self.near_surface_expansion[None] * ti.max(err, self.expansion_floor[None])
-                # this step's compression: rho* - rho_t by summation (eq. 17), or from the
-                # velocity divergence, -rho0 dt div u* (a divergence-free projection with a
-                # density-error correction, Hu & Adams 2007; Asai et al. 2012): the summation
-                # difference carries the kernel's sampling noise of two particle
-                # configurations, the divergence only the velocity's
+                    err = 0.0
+                # this step's compression: rho* - rho_t by summation (eq. 17)
                 comp = self.rho_star[i] - self.rho[i]
-                if divergence == 1 and self.kind[i] == FLUID:
-                    comp = -rho0 * dt * self.velocity_divergence(i)
                 src = 0.0
                 if ti.static(self.split_error):
                     # the velocity's source is this step's compression alone; the carried
                     # error goes to the position solve (compression only on a wall, as err)
                     src = (comp + self.dummy_compression[i]) / (rho0 * dt * dt)
-                    self.rhs_err[i] = vol * self.alpha[None] * err / (rho0 * dt * dt)
+                    self.rhs_err[i] = vol * err / (rho0 * dt * dt)
                 else:
-                    src = (comp + self.dummy_compression[i] +
-                           self.alpha[None] * err) / (rho0 * dt * dt)
+                    src = (comp + self.dummy_compression[i] + err) / (rho0 * dt * dt)
                 if self.kind[i] == WALL:
                     src = ti.max(src, 0.0)      # a wall pushes, it never pulls
                 self.row_count[i] = ti.min(cnt, self.max_row)
@@ -454,13 +395,9 @@ class PressurePoisson:
         return s
 
     @ti.kernel
-    def dummy_pressure(self, clip: ti.i32):
-        """After the solve: p < 0 set to 0 where asked (negative_pressure "clip"); each
-        dummy takes p_w + c_d from its wall particle (0 for a dry wall)."""
-        for iq in range(self.N):
-            i = self.order[iq]
-            if clip == 1 and self.p[i] < 0.0:
-                self.p[i] = 0.0
+    def dummy_pressure(self):
+        """After the solve: each dummy takes p_w + c_d from its wall particle (0 for a dry
+        wall, its level under an extrapolated free surface)."""
         for iq in range(self.N):
             i = self.order[iq]
             if self.kind[i] == DUMMY:

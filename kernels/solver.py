@@ -17,12 +17,12 @@ One step, from positions r_t and velocities u_t:
 
 import math
 import time
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, make_dataclass
 
 import numpy as np
 import taichi as ti
 
-from .capacity import DEFAULT_MAX_NEIGHBOURS, DEFAULT_SKIN_OVER_DX
+from .capacity import DEFAULT_SKIN_OVER_DX
 from .contact import FluidContact
 from .corrector import PressureCorrector
 from .density import SummationDensity
@@ -34,99 +34,66 @@ from .particles import FLUID, ParticleSet
 from .ppe import PressurePoisson
 from .shifting import ParticleShifting
 from .spatial_order import FluidCellOrder
+from .settings import SCHEMES, SHARED_SETTINGS, SOLVER_SETTING_KEYS
 from .state import ParticleState, SolverError, write_pending_values  # noqa: F401  (SolverError: the step's error type)
 from .viscosity import ViscousPredictor
 
 
-@dataclass
-class SolverParams:
-    rho0: float = 1000.0          # kg/m^3
-    nu: float = 1.0e-6            # kinematic viscosity, m^2/s
-    # sub-particle-scale turbulence (Lo & Shao 2002; Gotoh, Shibahara & Sakai 2001):
-    # "none" (paper) or "smagorinsky": nu_t = (Cs l0)^2 |S| added to nu, particle by particle
-    turbulence: str = "none"
-    smagorinsky_cs: float = 0.12  # Cs (Lo & Shao 2002 use 0.12)
-    # wall shear: "no_slip" (paper: the laminar term against walls at rest) or "log_law": the
-    # fluid-wall pairs take the viscosity that makes the turbulent wall shear of the log law
-    # (a wall function, Launder & Spalding 1974; in SPH Violeau & Issa 2007)
-    wall_shear: str = "no_slip"
-    wall_roughness: float = 0.0   # ks [m] of the log law; 0: hydraulically smooth
-    g: float = 9.81               # m/s^2, acting along -y
-    h_over_dx: float = 1.2        # h = 1.2 l0 (paper)
-    beta: float = 0.97            # free surface where rho* < beta rho0
-    cg_tol: float = 1.0e-6        # relative residual |b - A p| / |b|
-    cg_max_iter: int = 1000
-    # the density error's solve (density_error_correction "position"): its relative
-    # tolerance; 0 takes cg_tol.  What it leaves uncorrected is a density error the next
-    # step's solve sees again, so it can be looser than the velocity's
-    error_cg_tol: float = 0.0
-    courant: float = 0.1          # eq. 20: dt <= courant l0 / V_max (paper: 0.1)
-    viscous_coef: float = 0.1     # eq. 20: dt <= viscous_coef l0^2 / nu (paper: 0.1)
-    force_coef: float = 0.25      # dt <= force_coef sqrt(h / max|a|), a = g + viscous
-    surface_coef: float = 0.02    # dt <= surface_coef sqrt(l0 / g): the free surface's limit
-    dt_max: float = 0.005         # largest step, s
-    dt: "float | None" = None     # fixed step in s; None for the adaptive step
-    fixed_dt_check: str = "cut"   # a fixed dt above dt_limit(): "cut" to it, or "stop"
-    fs_position_divergence: "float | None" = None  # also free surface where div r < this
-    density_relaxation: float = 1.0   # alpha of the PPE source; 1 = paper's eq. 17
-    # this step's compression in the PPE source: "density" (eq. 17: rho* - rho_t by
-    # summation) or "divergence" (-rho0 dt div u*, Hu & Adams 2007 / Asai et al. 2012)
-    ppe_source: str = "density"
-    # the carried density error (rho_t - rho_lat, times alpha): "velocity" (eq. 17: in the one
-    # source, corrected through the velocity) or "position" (solved for apart with the same
-    # matrix, and its displacement -dt^2 grad p_err / rho given to the positions alone; the
-    # density-invariant position correction of Hu & Adams 2007): p is then the velocity's
-    density_error_correction: str = "velocity"
-    # the fraction of a carried density deficit (an expansion) corrected within 2h of the
-    # free surface: 0 corrects only a compression there, 1 both ways as in the bulk (ppe.py)
-    near_surface_expansion: float = 0.0
-    # free-surface Dirichlet value: "zero" (p = 0 at the particle, the paper) or
-    # "extrapolated" (p = 0 where the water ends, dx/2 outward)
-    free_surface_pressure: str = "zero"
-    # "symmetric" (paper, eq. 7), "corrected" (B^-1 sum V (p_j - p_i) grad W everywhere) or
-    # "hybrid": symmetric, except corrected on free-surface particles
-    pressure_gradient: str = "hybrid"
-    position_update: str = "projected"    # "trapezoid" (eq. 19) or "projected" (r* + du** dt)
-    wall_wet_by_surface: bool = True  # a wall under free-surface fluid only carries an unknown
-    shifting: float = 0.0           # A of particle shifting D = A h |u| dt (0: off; Lind: 2)
-    wall_contact: float = 0.75    # in l0: closing speed removed within this of a wall (0: off)
-    # in l0: a fluid pair the predictor would bring nearer than this loses its closing
-    # velocity (kernels/contact.py; 0: off)
-    fluid_contact: float = 0.0
-    # which closing pairs the fluid contact acts on: "all", "surface" (at least one of the two
-    # was free surface at the last classification) or "surface_both" (both were)
-    fluid_contact_pairs: str = "all"
-    # density_error_correction "position": the most the error's displacement moves a particle
-    # in one step, in l0 (0: no limit). 0.1 l0 corrects a 20 % density error in one step; a
-    # healthy flow needs under 0.05 (docs/pressure_field.md, "The position correction's limit")
-    position_correction_limit: float = 0.1
+# The solver's parameters: every solver setting of the table (kernels/settings.py, its
+# default there and nowhere else), the default scheme's numerical choices (SCHEMES["isph"];
+# another scheme replaces them: kernels.settings.solver_arguments) and the constants below.
+# SolverParams() is the default scheme exactly.
+_SCHEME_FIELDS = [
+    # the carried density error (rho_t - rho_lat): "position" (solved for apart with the same
+    # matrix, its displacement -dt^2 grad p_err / rho given to the positions alone: the
+    # density-invariant position correction of Hu & Adams 2007; p is the velocity's) or
+    # "velocity" (eq. 17: in the one source, corrected through the velocity; the paper)
+    ("density_error_correction", str),
+    # the free surface's Dirichlet value: "extrapolated" (p = 0 where the water ends, dx/2
+    # beyond the surface particles) or "zero" (p = 0 at the particle, the paper)
+    ("free_surface_pressure", str),
+    # a free-surface particle's pressure gradient: "normal" (its component along the surface
+    # normal only) or "full" (the paper)
+    ("surface_pressure_gradient", str),
     # each wet wall group gets the hydrostatic flux along the wall strip (kernels/ppe.py)
-    wall_hydrostatic_flux: bool = False
-    # the corrected gradient's wall terms: "all" wall and dummy particles, or "wet" ones only
-    corrected_gradient_walls: str = "all"
-    # the symmetric pressure gradient's reference pressure at the surface particles: "zero"
-    # (the paper's form) or "surface" (their Dirichlet value: free_surface_pressure extrapolated)
-    symmetric_gradient_reference: str = "surface"
-    # the PPE rows next to the free surface gain the point beyond each surface neighbour
-    free_surface_mirror: bool = False
-    # the density of a free-surface particle in the PPE's coefficients: "summation" or "reference"
-    ppe_surface_density: str = "summation"
-    # a free-surface particle's velocity after the corrector: its "own" (the paper) or the
-    # kernel average of its non-surface fluid neighbours' ("bulk")
-    free_surface_velocity: str = "own"
-    # the pressure gradient of a free-surface particle: "full" (the paper) or "normal" (its
-    # component along the surface normal only: p = 0 along the surface has no tangential
-    # gradient, and the tangential part the cut support leaves pairs the surface row)
-    surface_pressure_gradient: str = "full"
-    cg_preconditioner: str = "multigrid"  # "multigrid" (kernels/multigrid.py), "jacobi" or "none"
-    ppe_operator: str = "stored"    # the PPE product: "stored" rows or "matrix_free" (recomputed)
-    max_neighbours: int = DEFAULT_MAX_NEIGHBOURS  # capacity of a particle's neighbour list
-    skin_over_dx: float = DEFAULT_SKIN_OVER_DX    # Verlet skin of the neighbour list, in l0
-    negative_pressure: str = "keep"   # "keep" or "clip" (set p < 0 to 0 after the solve)
-    # the fluid's memory order refilled in the cells' Z order every this many steps (0: the
-    # scene's order kept); kernels/spatial_order.py
-    particle_sort_interval: int = 0
-    precision: str = "f64"
+    ("wall_hydrostatic_flux", bool),
+    # in l0: a closing pair of which one was free surface, that the predictor would bring
+    # nearer than this, loses its closing velocity (kernels/contact.py; 0: off)
+    ("fluid_contact", float),
+]
+_CONSTANTS = [
+    ("rho0", float, 1000.0),          # kg/m^3
+    ("g", float, 9.81),               # m/s^2, acting along -y
+    ("viscous_coef", float, 0.1),     # eq. 20: dt <= viscous_coef l0^2 / nu (paper: 0.1)
+    ("force_coef", float, 0.25),      # dt <= force_coef sqrt(h / max|a|), a = g + viscous
+    ("wall_contact", float, 0.75),    # in l0: closing speed removed within this of a wall
+    # the position correction: the most the error's displacement moves a particle in one
+    # step, in l0.  0.1 l0 corrects a 20 % density error in one step; a healthy flow needs
+    # under 0.05 (docs/notes/2026-12-17_position_correction.md)
+    ("position_correction_limit", float, 0.1),
+    ("fluid_contact_pairs", str, "surface"),   # "surface" (one of the two) or "all"
+    ("wall_wet_by_surface", bool, True),  # a wall under free-surface fluid carries an unknown
+    ("skin_over_dx", float, DEFAULT_SKIN_OVER_DX),  # Verlet skin of the neighbour list, in l0
+]
+
+
+def _solver_params_class():
+    fields = []
+    for k in SOLVER_SETTING_KEYS:
+        spec = SHARED_SETTINGS[k]
+        fields.append((k, object, field(default=spec.default)))
+    isph = SCHEMES["isph"]["params"]
+    for k, tp in _SCHEME_FIELDS:
+        fields.append((k, tp, field(default=isph[k])))
+    for k, tp, v in _CONSTANTS:
+        fields.append((k, tp, field(default=v)))
+    return make_dataclass("SolverParams", fields, namespace={
+        "__doc__": "The solver's parameters: the solver settings (kernels/settings.py), the "
+                   "scheme's numerical choices (default: the isph scheme) and constants.",
+        "__module__": __name__})
+
+
+SolverParams = _solver_params_class()
 
 
 @dataclass
@@ -468,7 +435,7 @@ class ISPHSolver:
         it, res, ok = self.solve_pressure(prm.cg_tol, prm.cg_max_iter)
         ti.sync(); t5 = time.perf_counter(); tm["cg"] = t5 - t4
 
-        self.ppe.dummy_pressure(1 if prm.negative_pressure == "clip" else 0)
+        self.ppe.dummy_pressure()
         vmax = self.corrector.correct(dt)                            # 6
         ti.sync(); t6 = time.perf_counter(); tm["corrector"] = t6 - t5
 

@@ -13,19 +13,6 @@ gauges: [19.5, 25.5, 28.5, 35.5]   # G4, G10, G13, G20 (named G<round(x - gate_x
 arrival_threshold: 0.02   # m above the initial depth: the front has arrived at a gauge
 settle_time: 1.0          # s: the pool relaxed to rest (damped, reservoir held out) before t = 0
 dx: 0.025                 # 30 x 620 = 18,600 reservoir particles
-# the scheme (docs/pressure_field.md, "The sill's pool at the position correction"): the
-# density error corrected through the positions (Hu & Adams 2007), the hump's step at
-# Courant 0.4 but at most 2 ms (at 4 ms the pool's thin edge on the sill face stirs up before
-# the bore comes), the wall strips' hydrostatic flux, and the contact of closing surface pairs
-# (the spray that lands in the pool)
-density_error_correction: position
-error_cg_tol: 0.01
-courant: 0.4
-dt_max: 0.002
-surface_coef: 0.0
-wall_hydrostatic_flux: true
-fluid_contact: 0.5
-fluid_contact_pairs: surface
 t_end: 40.0
 output_interval: 0.5
 gauge_interval: 0.02

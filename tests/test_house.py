@@ -51,7 +51,7 @@ def test_scenes_import_neither_taichi_nor_app():
     assert not {k: v for k, v in bad.items() if v}
     # and the only kernels module a scene reaches is the numpy particle set and kernel
     reached = {m for f in package_files("scenes") for m in imports_of(f) if top(m) == "kernels"}
-    assert {m.split(".")[1] for m in reached if "." in m} <= {"particles", "sph_kernel"}
+    assert {m.split(".")[1] for m in reached if "." in m} <= {"particles", "sph_kernel", "settings"}
 
 
 def app_import_graph():

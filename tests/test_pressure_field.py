@@ -105,7 +105,7 @@ def tank_solver(dx=0.04, **over):
 
 def test_extrapolated_surface_value_at_rest(ti_debug):
     # Law: at rest (a = 0) a top-row particle of a tank takes p = rho0 g dx/2, the pressure
-    # half a spacing below the water's surface; the default keeps the paper's p = 0
+    # half a spacing below the water's surface; the paper scheme's "zero" keeps p = 0
     sol, s, ps = tank_solver(free_surface_pressure="extrapolated")
     step_to_ppe(sol, 0.001)
     fs = sol.free_surface.to_numpy() == 1
@@ -120,55 +120,18 @@ def test_extrapolated_surface_value_at_rest(ti_debug):
     assert np.all(pk[~fs & (ps.kind == FLUID)] == 0.0)     # (dry walls: the test below)
     ok = sol.solve_pressure(1e-10, 5000)[2]
     assert ok and np.allclose(sol.p.to_numpy()[fs], pk[fs])      # Dirichlet values kept
-    sol0, _, _ = tank_solver()
+    sol0, _, _ = tank_solver(free_surface_pressure="zero")
     step_to_ppe(sol0, 0.001)
     assert np.all(sol0.particle_state.p_known.to_numpy() == 0.0)
 
 
-def test_divergence_source_against_its_formula(ti_debug):
-    # Law: with ppe_source divergence a fluid row's right-hand side is
-    # V_i (-rho0 dt div u*_i + alpha err_i)/(rho0 dt^2) + its dummy constants, with
-    # div u*_i = sum_j V_j (u*_j - u*_i).grad_i W_ij (walls at rest), V_j = m / rho_j
-    dt, alpha = 0.002, 0.3
-    sol, s, ps = tank_solver(ppe_source="divergence", density_relaxation=alpha)
-    rng = np.random.default_rng(5)
-    v = np.zeros_like(ps.x)
-    f = ps.kind == FLUID
-    v[f] = rng.normal(0.0, 0.05, (f.sum(), 2))
-    sol.v.from_numpy(v)
-    step_to_ppe(sol, dt)
-    xs, vs = sol.xs.to_numpy(), sol.vs.to_numpy()
-    rho, kind = sol.rho.to_numpy(), sol.kind.to_numpy()
-    unknown = sol.unknown.to_numpy() == 1
-    fs = sol.free_surface.to_numpy() == 1
-    h, m = sol.h_val, sol.mass_val
-    rho_lat = sol.ppe.rho_lattice_val
-    rhs = sol.ppe.rhs.to_numpy()
-    cnt, nbr = sol.grid.nbr_count.to_numpy(), sol.grid.nbr.to_numpy()
-    checked = 0
-    for i in np.flatnonzero(unknown & (kind == FLUID)):
-        js = nbr[i, :cnt[i]]
-        rij = xs[i] - xs[js]
-        r = np.linalg.norm(rij, axis=1)
-        near = (r < 2 * h) & (r > 0)
-        js, rij, r = js[near], rij[near], r[near]
-        if np.any(kind[js] == DUMMY) or np.any(fs[js] & (kind[js] == FLUID)):
-            continue                    # rows with dummy constants or a surface neighbour
-        rho_j = np.where(kind[js] == FLUID, rho[js], RHO0)
-        uj = np.where((kind[js] == FLUID)[:, None], vs[js], 0.0)
-        gw = (dwdr_numpy(r, h) / r)[:, None] * rij
-        div = np.sum((m / rho_j) * np.einsum("ij,ij->i", uj - vs[i], gw))
-        err = rho[i] - rho_lat
-        want = (m / RHO0) * (-RHO0 * dt * div + alpha * err) / (RHO0 * dt * dt)
-        assert rhs[i] == pytest.approx(want, rel=1e-9, abs=1e-9 * abs(want) + 1e-12)
-        checked += 1
-    assert checked > 20
-
-
-def test_density_source_is_the_default_and_unchanged(ti_debug):
-    # the paper's eq. 17 row: V_i ((rho* - rho_t) + alpha (rho_t - rho_lat)) / (rho0 dt^2)
+def test_density_source_of_eq_17(ti_debug):
+    # the paper's eq. 17 row (the paper scheme's one solve): V_i ((rho* - rho_t) +
+    # (rho_t - rho_lat)) / (rho0 dt^2) away from the free surface; near it (a surface
+    # neighbour within 2h) a carried expansion is the cut support, not corrected:
+    # V_i ((rho* - rho_t) + max(rho_t - rho_lat, 0)) / (rho0 dt^2)
     dt = 0.002
-    sol, s, ps = tank_solver()
+    sol, s, ps = tank_solver(density_error_correction="velocity")
     step_to_ppe(sol, dt)
     rho, rs = sol.rho.to_numpy(), sol.rho_star.to_numpy()
     kind, unknown = sol.kind.to_numpy(), sol.unknown.to_numpy() == 1
@@ -176,61 +139,25 @@ def test_density_source_is_the_default_and_unchanged(ti_debug):
     cnt, nbr = sol.grid.nbr_count.to_numpy(), sol.grid.nbr.to_numpy()
     fs = sol.free_surface.to_numpy() == 1
     xs = sol.xs.to_numpy()
-    checked = 0
-    for i in np.flatnonzero(unknown & (kind == FLUID)):
-        js = nbr[i, :cnt[i]]
-        r = np.linalg.norm(xs[i] - xs[js], axis=1)
-        js = js[r < 2 * sol.h_val]
-        if np.any(kind[js] == DUMMY) or np.any(fs[js]):
-            continue
-        want = (sol.mass_val / RHO0) * ((rs[i] - rho[i]) + (rho[i] - sol.ppe.rho_lattice_val)) \
-            / (RHO0 * dt * dt)
-        assert rhs[i] == pytest.approx(want, rel=1e-9, abs=1e-6)
-        checked += 1
-    assert checked > 20
-
-
-
-def test_near_surface_expansion_against_its_formula(ti_debug):
-    # Law: on a fluid row with a free-surface neighbour the carried error err = rho_t - rho_lat
-    # enters the source whole where it is a compression and as k max(err, -(1 - beta) rho0)
-    # where it is an expansion, k = near_surface_expansion (default 0); rows away from the
-    # surface are the same for every k
-    dt, k = 0.002, 0.4
-    rows = {}
-    for frac in (0.0, k):
-        sol, s, ps = tank_solver(near_surface_expansion=frac)
-        step_to_ppe(sol, dt)
-        rows[frac] = sol
-    sol = rows[k]
-    floor = -(1.0 - sol.params.beta) * RHO0
-    rho, rs = sol.rho.to_numpy(), sol.rho_star.to_numpy()
-    kind, unknown = sol.kind.to_numpy(), sol.unknown.to_numpy() == 1
-    cnt, nbr = sol.grid.nbr_count.to_numpy(), sol.grid.nbr.to_numpy()
-    fs = sol.free_surface.to_numpy() == 1
-    xs = sol.xs.to_numpy()
-    rhs_c, rhs_f = rows[0.0].ppe.rhs.to_numpy(), sol.ppe.rhs.to_numpy()
-    scale = (sol.mass_val / RHO0) / (RHO0 * dt * dt)
-    rho_lat = sol.ppe.rho_lattice_val
-    near_checked = expanded = far_checked = 0
+    checked = near = expanded = 0
     for i in np.flatnonzero(unknown & (kind == FLUID)):
         js = nbr[i, :cnt[i]]
         r = np.linalg.norm(xs[i] - xs[js], axis=1)
         js = js[r < 2 * sol.h_val]
         if np.any(kind[js] == DUMMY):
             continue
-        comp, err = rs[i] - rho[i], rho[i] - rho_lat
+        err = rho[i] - sol.ppe.rho_lattice_val
         if np.any(fs[js] & (kind[js] == FLUID)):
-            part = err if err >= 0 else k * max(err, floor)
-            assert rhs_f[i] == pytest.approx(scale * (comp + part), rel=1e-9, abs=1e-6)
-            assert rhs_c[i] == pytest.approx(scale * (comp + max(err, 0.0)), rel=1e-9, abs=1e-6)
-            near_checked += 1
+            near += 1
             expanded += err < -1e-6 * RHO0
-        else:
-            assert rhs_f[i] == rhs_c[i]
-            far_checked += 1
+            err = max(err, 0.0)
+        want = (sol.mass_val / RHO0) * ((rs[i] - rho[i]) + err) / (RHO0 * dt * dt)
+        assert rhs[i] == pytest.approx(want, rel=1e-9, abs=1e-6)
+        checked += 1
     # the row below the surface misses the kernel's outer ring: its error is an expansion
-    assert near_checked >= 5 and expanded >= 5 and far_checked > 5
+    assert checked > 20 and near >= 5 and expanded >= 5
+
+
 
 def test_run_writes_pressure_probes_and_field_quality(tmp_path):
     # a short tank at rest: pressures.csv has the probe, near rho0 g (H - y) at the bed;
@@ -273,26 +200,15 @@ def assert_clean_dam_break(tmp_path, **settings):
     assert pf["mean_local_noise"] <= 0.035 and pf["max_local_noise"] <= 0.09
     assert summary["metrics"]["front_mean_rel_error"] < 0.11      # the front no worse
 
-def test_relaxed_divergence_source_keeps_the_dam_break_pressure_clean(tmp_path):
-    # Bound: the Martin & Moyce column to t = 0.16 s (snapshots every 5 ms, one thread) with
-    # ppe_source divergence and density_relaxation 0.01: measured tension share 0.004 and
-    # local noise 0.026 mean / 0.065 largest (rho0 g H) over 0.2 s, against 0.57 and
-    # 0.17 / 0.38 with eq. 17's source (alpha = 1); bounds with a margin.  At the paper's
-    # scheme otherwise (the dam break's defaults when this was measured)
-    assert_clean_dam_break(tmp_path, ppe_source="divergence", density_relaxation=0.01,
-                           density_error_correction="velocity", courant=0.1,
-                           surface_coef=0.02, dt_max=0.002, error_cg_tol=0.0)
-
-
 def test_position_error_correction_splits_the_source(ti_debug):
     # Law (density_error_correction "position"): the velocity solve's right-hand side is the
-    # velocity mode's less the carried error's share, V_i alpha err_i / (rho0 dt^2), which is
+    # velocity mode's less the carried error's share, V_i err_i / (rho0 dt^2), which is
     # the error solve's right-hand side; fluid rows only (a wall's source is clipped at 0)
-    dt, alpha = 0.002, 0.7
+    dt = 0.002
     rng = np.random.default_rng(3)
     sols = {}
     for mode in ("velocity", "position"):
-        sols[mode], s, ps = tank_solver(density_relaxation=alpha, density_error_correction=mode)
+        sols[mode], s, ps = tank_solver(density_error_correction=mode)
     # the same disordered positions in both (a carried error in every row)
     x = ps.x.copy()
     f = ps.kind == FLUID
@@ -315,7 +231,7 @@ def test_position_error_correction_splits_the_source(ti_debug):
         r = np.linalg.norm(xs[i] - xs[js], axis=1)
         if np.any(fs[js[r < 2 * sp.h_val]]):
             continue                   # near the surface err is clipped (tested above)
-        assert rhs_e[i] == pytest.approx(scale * alpha * err[i], rel=1e-9, abs=1e-9)
+        assert rhs_e[i] == pytest.approx(scale * err[i], rel=1e-9, abs=1e-9)
         assert rhs_p[i] + rhs_e[i] == pytest.approx(rhs_v[i], rel=1e-9, abs=1e-6)
         checked += 1
     assert checked >= 8 and np.abs(err[unknown & (kind == FLUID)]).max() > 1.0
@@ -358,14 +274,14 @@ def test_error_solve_stops_at_its_own_tolerance(ti_debug):
     assert np.array_equal(p0, p2)                  # the velocity's solve untouched
 
 
-def test_position_error_correction_keeps_the_dam_break_pressure_clean(tmp_path):
-    # Bound: the Martin & Moyce column to t = 0.16 s (snapshots every 5 ms, one thread) with
-    # density_error_correction position (at the defaults' Courant 0.1 and free-surface bound
-    # 0.02 sqrt(l0/g)): measured over 0.2 s (2.5 ms snapshots) tension share 0.000 and local
-    # noise 0.024 mean / 0.061 largest (rho0 g H), front 9.75 %, against 0.35, 0.17 / 0.35 and
-    # 9.19 % with eq. 17's correction; bounds with a margin
-    assert_clean_dam_break(tmp_path, density_error_correction="position", courant=0.1,
-                           surface_coef=0.02, dt_max=0.002, error_cg_tol=0.0)
+def test_default_scheme_keeps_the_dam_break_pressure_clean_at_the_papers_step(tmp_path):
+    # Bound: the Martin & Moyce column to t = 0.16 s (snapshots every 5 ms, one thread) at
+    # the default scheme with the paper's small step (Courant 0.1, 0.02 sqrt(l0/g), 2 ms):
+    # measured over 0.2 s (2.5 ms snapshots, the position correction alone) tension share
+    # 0.000 and local noise 0.024 mean / 0.061 largest (rho0 g H), front 9.75 %, against 0.35,
+    # 0.17 / 0.35 and 9.19 % with eq. 17's correction; bounds with a margin
+    assert_clean_dam_break(tmp_path, courant=0.1, surface_coef=0.02, dt_max=0.002,
+                           error_cg_tol=0.0)
 
 
 def test_default_dam_break_pressure_is_clean(tmp_path):
@@ -384,8 +300,10 @@ def test_position_correction_is_guarded_and_limited(ti_debug):
     # distance (as the velocity does), and is cut to position_correction_limit dx in length,
     # direction kept, each cut counted; the velocity is untouched by either.  The same
     # disordered tank, corrected with no limit and with a limit that binds.
+    # (the velocity's part of the move, eq. 19's trapezoid or r* + u dt where the wall
+    # contact acted, is read off a third run whose displacement is cut to 1e-300 dx)
     dt, out = 0.002, {}
-    for lim in (0.0, 0.01):
+    for lim in (1e-300, 0.0, 0.01):
         sol, s, ps = tank_solver(density_error_correction="position", wall_contact=1.0,
                                  position_correction_limit=lim)
         x = ps.x.copy()
@@ -394,13 +312,17 @@ def test_position_correction_is_guarded_and_limited(ti_debug):
         sol.x.from_numpy(x.astype(sol.np_fp))
         step_to_ppe(sol, dt)
         assert sol.solve_pressure(1e-10, 5000)[2]
-        sol.ppe.dummy_pressure(0)
+        sol.ppe.dummy_pressure()
         x0 = sol.x.to_numpy().copy()
         sol.corrector.correct(dt)
         v = sol.v.to_numpy()
         cor = sol.corrector
-        out[lim] = (x0, sol.x.to_numpy() - x0 - v * dt, v, int(cor.shift_limited[None]),
+        out[lim] = (x0, sol.x.to_numpy(), v, int(cor.shift_limited[None]),
                     int(cor.shift_held[None]), sol)
+    x_ref = out[1e-300][1]
+    for lim in (0.0, 0.01):
+        x0, x1, v, n, held, sol = out[lim]
+        out[lim] = (x0, x1 - x_ref, v, n, held, sol)
     dx = s["dx"]
     _, d_free, v_free, n_lim0, held0, sol = out[0.0]
     _, d_lim, v_lim, n_lim, held, _ = out[0.01]
@@ -511,181 +433,11 @@ def corrected_tank_step(dt, **over):
     sol, s, ps = tank_solver(**over)
     step_to_ppe(sol, dt)
     assert sol.solve_pressure(1e-10, 5000)[2]
-    sol.ppe.dummy_pressure(0)
+    sol.ppe.dummy_pressure()
     p = sol.p.to_numpy()
     xs, vs = sol.xs.to_numpy(), sol.vs.to_numpy()
     sol.corrector.correct(dt)
     return sol, p, xs, vs, sol.v.to_numpy()
-
-
-def test_corrected_gradient_of_wet_walls_against_its_formula(ti_debug):
-    # Law: with corrected_gradient_walls "wet" a free-surface particle's velocity becomes
-    # u* - dt B^-1 sum_j V_j (p_j - p_i) grad W_ij / rho0, B = sum_j V_j (r_j - r_i) (x) grad W_ij,
-    # both sums over the fluid and the particles of wet walls only (a wall particle without
-    # an unknown and its dummies left out); "all" (the default) keeps them
-    dt = 0.004
-    res = {mode: corrected_tank_step(dt, corrected_gradient_walls=mode) for mode in ("wet", "all")}
-    sol, p, xs, vs, v = res["wet"]
-    kind, unknown = sol.kind.to_numpy(), sol.unknown.to_numpy() == 1
-    fs = sol.free_surface.to_numpy() == 1
-    wall_of = sol.particle_state.wall_of.to_numpy()
-    cnt, nbr = sol.grid.nbr_count.to_numpy(), sol.grid.nbr.to_numpy()
-    h, vol = sol.h_val, sol.mass_val / RHO0
-    checked = with_dry = 0
-    for i in np.flatnonzero(fs & (kind == FLUID)):
-        js = nbr[i, :cnt[i]]
-        rij = xs[i] - xs[js]
-        r = np.linalg.norm(rij, axis=1)
-        owner = np.where(kind[js] == DUMMY, wall_of[js], js)
-        wet = (kind[js] == FLUID) | unknown[owner]
-        use = (r < 2 * h) & (r > 0) & wet
-        gw = (dwdr_numpy(r[use], h) / r[use])[:, None] * rij[use]
-        s_ = np.sum(vol * (p[js[use]] - p[i])[:, None] * gw, axis=0)
-        B = np.einsum("k,ki,kj->ij", np.full(use.sum(), vol), -rij[use], gw)
-        grad = np.linalg.solve(B, s_) if np.linalg.det(B) > 0.25 else s_
-        assert v[i] == pytest.approx(vs[i] - dt * grad / RHO0, rel=1e-9, abs=1e-12)
-        checked += 1
-        if np.any((r < 2 * h) & ~wet):
-            with_dry += 1
-            assert not np.allclose(res["all"][4][i], v[i], rtol=1e-6, atol=1e-9)
-    assert checked > 5 and with_dry >= 2
-
-
-def test_surface_density_and_mirror_rows_against_their_formula(ti_debug):
-    # Law: a fluid row's diagonal is sum_j A_ij over its support (dummies aside), A_ij =
-    # V m 8/(rho_i + rho_j)^2 (-r W')/(r^2 + eta^2); with ppe_surface_density "reference" a
-    # free-surface particle enters with rho0, not its summation density; with
-    # free_surface_mirror each surface neighbour j within h adds 2 A_ij(2 r_ij), the point
-    # beyond it at the linear extension 2 p_j - p_i (p_j = 0: a diagonal term only)
-    dt = 0.002
-    for ref, mirror in ((False, False), (True, False), (True, True)):
-        sol, s, ps = tank_solver(ppe_surface_density="reference" if ref else "summation",
-                                 free_surface_mirror=mirror)
-        step_to_ppe(sol, dt)
-        xs, rs = sol.xs.to_numpy(), sol.rho_star.to_numpy()
-        kind, unknown = sol.kind.to_numpy(), sol.unknown.to_numpy() == 1
-        fs = sol.free_surface.to_numpy() == 1
-        diag, rhs0 = sol.ppe.diag.to_numpy(), sol.ppe.rhs.to_numpy()
-        cnt, nbr = sol.grid.nbr_count.to_numpy(), sol.grid.nbr.to_numpy()
-        h, m = sol.h_val, sol.mass_val
-        eta2 = (0.1 * h) ** 2
-
-        def coef(ri, rj, r):
-            return (m * m / RHO0) * 8.0 / (ri + rj) ** 2 * (-r * dwdr_numpy(r, h)) / (r * r + eta2)
-        checked = near = 0
-        for i in np.flatnonzero(unknown & (kind == FLUID)):
-            js = nbr[i, :cnt[i]]
-            r = np.linalg.norm(xs[i] - xs[js], axis=1)
-            js, r = js[r < 2 * h], r[r < 2 * h]
-            if np.any(kind[js] != FLUID):
-                continue
-            dens = lambda j: RHO0 if (ref and fs[j]) else rs[j]      # noqa: E731
-            want = sum(coef(rs[i], dens(j), rr) for j, rr in zip(js, r))
-            if mirror:
-                want += sum(2.0 * coef(rs[i], dens(j), 2 * rr) for j, rr in zip(js, r)
-                            if fs[j] and 2 * rr < 2 * h)
-            assert diag[i] == pytest.approx(want, rel=1e-9)
-            checked += 1
-            near += int(np.any(fs[js]))
-        assert checked > 20 and near >= 5
-    # the hydrostatic column at the first step of the position correction (dx 0.02), with
-    # p = 0 where the water ends (extrapolated), the wall strip's flux and both: within 1 %
-    # of rho0 g (H - y) from the surface to the bed (without them 0.73 of it a spacing below
-    # the surface and 0.89 on the bed)
-    sol, s, ps = tank_solver(dx=0.02, density_error_correction="position", courant=0.4, dt_max=0.004,
-                             surface_coef=0.0, error_cg_tol=0.01, wall_hydrostatic_flux=True,
-                             free_surface_pressure="extrapolated",
-                             ppe_surface_density="reference", free_surface_mirror=True)
-    sol.step(0.004)
-    p = sol.p.to_numpy()
-    f = ps.kind == FLUID
-    H = ps.x[f, 1].max() + 0.5 * s["dx"]
-    col = f & (np.abs(ps.x[:, 0] - 0.31) < 0.001) & (ps.x[:, 1] < H - s["dx"])
-    assert col.sum() >= 19
-    assert np.allclose(p[col], RHO0 * G * (H - ps.x[col, 1]), rtol=0.01)
-
-
-def test_bulk_surface_velocity_against_its_formula(ti_debug):
-    # Law: with free_surface_velocity "bulk" a free-surface particle leaves the corrector with
-    # u_i = sum_j W_ij u_j / sum_j W_ij over its fluid neighbours within 2h that are not free
-    # surface (at r*, with their corrected velocities); every other particle's velocity is
-    # the one "own" gives, and the largest speed reported is that of the velocities kept
-    dt = 0.002
-    out = {}
-    for mode in ("own", "bulk"):
-        sol, s, ps = tank_solver(free_surface_velocity=mode)
-        rng = np.random.default_rng(3)
-        v0 = np.zeros_like(ps.x)
-        f = ps.kind == FLUID
-        v0[f] = rng.normal(0.0, 0.05, (f.sum(), 2))
-        sol.v.from_numpy(v0)
-        step_to_ppe(sol, dt)
-        assert sol.solve_pressure(1e-10, 5000)[2]
-        sol.ppe.dummy_pressure(0)
-        vmax = sol.corrector.correct(dt)
-        out[mode] = (sol, sol.v.to_numpy(), vmax)
-    sol, v, vmax = out["bulk"]
-    v_own = out["own"][1]
-    fs = (sol.free_surface.to_numpy() == 1) & (sol.kind.to_numpy() == FLUID)
-    kind = sol.kind.to_numpy()
-    xs = sol.xs.to_numpy()
-    cnt, nbr = sol.grid.nbr_count.to_numpy(), sol.grid.nbr.to_numpy()
-    h = sol.h_val
-    assert np.array_equal(v[~fs], v_own[~fs])
-    checked = 0
-    for i in np.flatnonzero(fs):
-        js = nbr[i, :cnt[i]]
-        r = np.linalg.norm(xs[i] - xs[js], axis=1)
-        use = (kind[js] == FLUID) & ~fs[js] & (r < 2 * h)
-        if not use.any():
-            assert np.array_equal(v[i], v_own[i])
-            continue
-        w = w_numpy(r[use], h)
-        assert v[i] == pytest.approx((w[:, None] * v_own[js[use]]).sum(0) / w.sum(), rel=1e-9, abs=1e-12)
-        checked += 1
-    assert checked > 10
-    assert vmax == pytest.approx(np.linalg.norm(v[kind == FLUID], axis=1).max(), rel=1e-12)
-
-
-def test_symmetric_gradient_surface_reference_against_its_formula(ti_debug):
-    # Law: with free_surface_pressure extrapolated and symmetric_gradient_reference "surface"
-    # (the default) a bulk fluid particle's velocity becomes
-    # u* - dt [sum_j m (p_i/rho_i^2 + p_j/rho_j^2) grad W_ij - q_i sum_j m (1/rho_i^2 +
-    # 1/rho_j^2) grad W_ij], q_i = sum_s W_is p_s / sum_s W_is over its free-surface
-    # neighbours s (their Dirichlet values), 0 without one; "zero" is the paper's eq. 7
-    dt = 0.001
-    res = {mode: corrected_tank_step(dt, free_surface_pressure="extrapolated",
-                                     symmetric_gradient_reference=mode)
-           for mode in ("surface", "zero")}
-    sol, p, xs, vs, v = res["surface"]
-    np.testing.assert_allclose(p, res["zero"][1], rtol=1e-12, atol=1e-9)   # the PPE is the same
-    kind, fs = sol.kind.to_numpy(), sol.free_surface.to_numpy() == 1
-    rho_s = np.where(kind == FLUID, sol.rho_star.to_numpy(), RHO0)
-    pk = sol.particle_state.p_known.to_numpy()
-    cnt, nbr = sol.grid.nbr_count.to_numpy(), sol.grid.nbr.to_numpy()
-    h, m = sol.h_val, sol.mass_val
-    near = far = 0
-    for i in np.flatnonzero(~fs & (kind == FLUID)):
-        js = nbr[i, :cnt[i]]
-        rij = xs[i] - xs[js]
-        r = np.linalg.norm(rij, axis=1)
-        use = (r < 2 * h) & (r > 0)
-        js, rij, r = js[use], rij[use], r[use]
-        gw = (dwdr_numpy(r, h) / r)[:, None] * rij
-        c = m * (1 / rho_s[i] ** 2 + 1 / rho_s[js] ** 2)
-        gp = np.sum((m * (p[i] / rho_s[i] ** 2 + p[js] / rho_s[js] ** 2))[:, None] * gw, 0)
-        surf = (kind[js] == FLUID) & fs[js]
-        q = 0.0
-        if surf.any():
-            w = w_numpy(r[surf], h)
-            q = float((w * pk[js[surf]]).sum() / w.sum())
-            near += 1
-        else:
-            far += 1
-            assert np.array_equal(v[i], res["zero"][4][i])     # no surface neighbour: eq. 7
-        cut = np.sum(c[:, None] * gw, 0)
-        assert v[i] == pytest.approx(vs[i] - dt * (gp - q * cut), rel=1e-9, abs=1e-12)
-    assert near > 10 and far > 10
 
 
 def test_dry_wall_value_under_an_extrapolated_surface(ti_debug):
@@ -697,7 +449,7 @@ def test_dry_wall_value_under_an_extrapolated_surface(ti_debug):
     sol, s, ps = tank_solver(free_surface_pressure="extrapolated")
     step_to_ppe(sol, 0.001)
     assert sol.solve_pressure(1e-10, 5000)[2]
-    sol.ppe.dummy_pressure(0)
+    sol.ppe.dummy_pressure()
     kind, unknown = sol.kind.to_numpy(), sol.unknown.to_numpy() == 1
     fs = sol.free_surface.to_numpy() == 1
     xs, pk, p = sol.xs.to_numpy(), sol.particle_state.p_known.to_numpy(), sol.p.to_numpy()
@@ -722,10 +474,10 @@ def test_dry_wall_value_under_an_extrapolated_surface(ti_debug):
         ds = np.flatnonzero((kind == DUMMY) & (wall_of == w))
         assert np.allclose(p[ds], want, rtol=1e-12, atol=1e-9)
     assert touched >= 2 and untouched >= 2
-    sol0, _, _ = tank_solver()
+    sol0, _, _ = tank_solver(free_surface_pressure="zero")
     step_to_ppe(sol0, 0.001)
     assert sol0.solve_pressure(1e-10, 5000)[2]
-    sol0.ppe.dummy_pressure(0)
+    sol0.ppe.dummy_pressure()
     dry0 = (sol0.kind.to_numpy() != FLUID) & (sol0.unknown.to_numpy() == 0)
     k0 = sol0.kind.to_numpy()
     dry0 &= (k0 == WALL) | ((k0 == DUMMY) & (sol0.unknown.to_numpy()[sol0.particle_state.wall_of.to_numpy()] == 0))

@@ -64,9 +64,9 @@ def _dambreak(ti_one_thread, interval, **extra):
     from scenes import get_scene
     sc = get_scene("dambreak")
     s = sc.resolve({"dx": 0.01})
-    keys = ("courant", "dt_max", "surface_coef", "density_error_correction", "h_over_dx")
-    prm = SolverParams(**{k: s[k] for k in keys}, cg_tol=1e-12, error_cg_tol=1e-12,
-                       particle_sort_interval=interval, **extra)
+    from kernels.settings import solver_arguments
+    prm = SolverParams(**{**solver_arguments(s), "cg_tol": 1e-12, "error_cg_tol": 1e-12,
+                          "particle_sort_interval": interval, **extra})
     return ISPHSolver(sc.create_particles(s), prm)
 
 

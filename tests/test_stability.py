@@ -186,7 +186,7 @@ def test_tank_surface_row_holds_at_the_large_step(tmp_path):
     surface particles throughout, the largest speed 0.013-0.016 m/s after the start's
     0.08 m/s, interior error 0.42 % (docs/pressure_field.md, "The surface row pairs")."""
     sc, s, summary, rd = run(tmp_path, "hydrostatic", threads=1, t_end=10.0, output_interval=1.0,
-                             surface_pressure_gradient="normal", surface_coef=0.0, dt_max=0.005)
+                             surface_coef=0.0, dt_max=0.005)
     assert_stable(sc, s, summary, rd, s["depth"])
     assert summary["steps"] == 2000
     t, v = rd.log["t"], rd.log["max_speed"]
@@ -210,12 +210,15 @@ def test_tank_one_step_map_surface_modes(gradient):
     they pair (measured 1.0076, 80 % of the mode in the top row; at dx 0.02 1.0052).  With
     surface_pressure_gradient normal no mode grows faster than the tank's sloshing, a complex
     pair within 4e-4 of the unit circle (measured |lambda| 1.00038), and none is static."""
-    from app.runner import make_solver
+    from kernels.runtime import init_taichi
+    from kernels.settings import solver_arguments
+    from kernels.solver import ISPHSolver, SolverParams
     from stability_helpers import one_step_jacobian
     sc = get_scene("hydrostatic")
-    s = sc.resolve({"dx": 0.04, "surface_coef": 0.0, "cg_tol": 1e-12, "cg_max_iter": 5000,
-                    "surface_pressure_gradient": gradient})
-    solver, ps, _ = make_solver(sc, s, threads=1)
+    s = sc.resolve({"dx": 0.04, "surface_coef": 0.0, "cg_tol": 1e-12, "cg_max_iter": 5000})
+    init_taichi(arch="cpu", precision="f64", threads=1)
+    prm = SolverParams(**{**solver_arguments(s), "surface_pressure_gradient": gradient})
+    solver = ISPHSolver(sc.create_particles(s), prm)
     dt = 0.003
     for _ in range(100):                      # past the start's transient (0.3 s)
         solver.step(dt)
