@@ -43,7 +43,7 @@ def estimate_particles(scene, s: dict):
         probe = base * f
         try:
             sp = scene.resolve({**s, "dx": probe})
-            ps = scene.create_particles(sp)
+            ps = scene.particles(sp)
         except (SettingError, ValueError):
             continue
         k = probe / dx

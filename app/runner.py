@@ -89,7 +89,7 @@ def perturb_fluid(ps, perturbation: float, seed: int):
 def make_solver(scene, s: dict, arch: str = "cpu", threads: int | None = None, debug=False):
     """Build the particle set, start Taichi and create the solver."""
     from kernels.runtime import init_taichi
-    ps = scene.create_particles(s)
+    ps = scene.particles(s)
     perturb_fluid(ps, s.get("perturbation", 0.0), s.get("seed", 0))
     used = init_taichi(arch=arch, precision=s["precision"], debug=debug, threads=threads)
     from kernels.settings import solver_arguments

@@ -41,7 +41,8 @@ import time
 
 import yaml
 
-from scenes.base import SettingError, _yaml_float
+from kernels.settings import _yaml_float
+from scenes.base import SettingError
 
 # ------------------------------------------------------------------ what to tabulate
 # Per scene: the metric keys (summary.json "metrics") that become columns of sweep.csv, and

@@ -26,6 +26,74 @@ SCENE_SETTABLE = {k for k, v in SHARED_SETTINGS.items()
                   if v.group in ("physics", "run") or k == "dx"}
 
 
+class SceneError(SettingError):
+    """A scene that cannot run as written (its create_particles returns no particle set, its
+    water overlaps a wall): the message names the scene and says what is expected.  A
+    SettingError, so the command line refuses it with exit code 2 before writing anything."""
+
+
+def points_within(a: np.ndarray, b: np.ndarray, r: float, same: bool = False) -> np.ndarray:
+    """For each point of a, whether a point of b lies nearer than r (with `same`, a and b
+    are one set and a point does not count itself).  A cell hash of cell size r: plain
+    numpy, O(n) for points about r apart."""
+    a, b = np.asarray(a, float).reshape(-1, 2), np.asarray(b, float).reshape(-1, 2)
+    hit = np.zeros(len(a), bool)
+    if len(a) == 0 or len(b) == 0:
+        return hit
+    lo = np.minimum(a.min(0), b.min(0)) - 2 * r
+    cb = np.floor((b - lo) / r).astype(np.int64)
+    ca = np.floor((a - lo) / r).astype(np.int64)
+    ny = int(max(cb[:, 1].max(), ca[:, 1].max())) + 3
+    kb = cb[:, 0] * ny + cb[:, 1]
+    order = np.argsort(kb, kind="stable")
+    ks = kb[order]
+    for ox in (-1, 0, 1):
+        for oy in (-1, 0, 1):
+            ka = (ca[:, 0] + ox) * ny + (ca[:, 1] + oy)
+            first = np.searchsorted(ks, ka, "left")
+            count = np.searchsorted(ks, ka, "right") - first
+            for k in range(int(count.max()) if len(count) else 0):
+                m = count > k
+                j = order[first[m] + k]
+                d2 = ((a[m] - b[j]) ** 2).sum(1)
+                close = d2 < r * r
+                if same:
+                    close &= np.flatnonzero(m) != j
+                hit[np.flatnonzero(m)[close]] = True
+    return hit
+
+
+def check_particle_set(scene_name: str, ps) -> None:
+    """Raise SceneError where a scene's particle set cannot run: not a ParticleSet, no
+    fluid, or fluid particles nearer than dx/2 to a wall or dummy particle or to each other
+    (water placed overlapping a wall or itself: the PPE's rows would overflow at the first
+    step)."""
+    from kernels.particles import FLUID, ParticleSet
+    if not isinstance(ps, ParticleSet):
+        got = "None" if ps is None else f"a {type(ps).__name__}"
+        raise SceneError(
+            f"scene '{scene_name}': create_particles(s) returned {got}; it must return a "
+            f"kernels.particles.ParticleSet (scenes.geometry.assemble(fluid, walls, dx, domain) "
+            f"builds one; see docs/tutorial.md)")
+    f = ps.kind == FLUID
+    if not f.any():
+        raise SceneError(f"scene '{scene_name}': the particle set has no fluid particles")
+    r = 0.5 * ps.dx
+    for what, hit in (("a wall or dummy particle", points_within(ps.x[f], ps.x[~f], r)),
+                      ("another fluid particle", points_within(ps.x[f], ps.x[f], r, same=True))):
+        if hit.any():
+            pts = ps.x[f][hit]
+            first = ", ".join(f"({x:.4g}, {y:.4g})" for x, y in pts[:3])
+            raise SceneError(
+                f"scene '{scene_name}': {int(hit.sum())} fluid particles lie within dx/2 = "
+                f"{r:.4g} m of {what} (water placed overlapping "
+                f"{'a wall' if 'wall' in what else 'itself'}), in x {pts[:, 0].min():.4g} .. "
+                f"{pts[:, 0].max():.4g} m, y {pts[:, 1].min():.4g} .. {pts[:, 1].max():.4g} m; "
+                f"first at {first}.  Fluid sits at cell centres half a spacing inside each "
+                f"boundary (scenes.geometry.fluid_block); remove what overlaps "
+                f"(scenes.geometry.remove_close)")
+
+
 class Scene:
     """Base class of a scene.  Subclasses set `name`, `description`, `settings` (their own
     Specs) and implement create_particles; the other hooks are optional."""
@@ -96,6 +164,12 @@ class Scene:
     # ---------------------------------------------------------------- hooks
     def create_particles(self, s: dict):
         raise NotImplementedError
+
+    def particles(self, s: dict):
+        """create_particles(s), checked (check_particle_set): what the app runs."""
+        ps = self.create_particles(s)
+        check_particle_set(self.name, ps)
+        return ps
 
     def gauges(self, s: dict) -> dict:
         """{name: x} of water-level gauges; none by default."""
