@@ -81,7 +81,8 @@ def cmd_scenes(a):
         if a.verbose:
             for k, spec in sc.spec().items():
                 shared = " (shared)" if k in SHARED_SETTINGS and k not in sc.settings else ""
-                print(f"    {k} = {d.get(k)!r}  [{spec.describe()}] {spec.help}{shared}")
+                unit = f" {spec.unit}" if getattr(spec, "unit", "") else ""
+                print(f"    {k} = {d.get(k)!r}  [{spec.describe()}{unit}] {spec.help}{shared}")
         else:
             own = ", ".join(f"{k}={d.get(k)!r}" for k in sc.settings)
             print(f"    settings: {own}")

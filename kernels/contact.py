@@ -1,7 +1,7 @@
 """Fluid contact: two fluid particles that the predictor would bring nearer than
 `fluid_contact` l0 lose their closing velocity (an inelastic collision, after step 3).
 
-Why (measured on the sill at dx 0.025 with the hump's scheme, docs/pressure_field.md, "Spray
+Why (measured on the sill at dx 0.025 with the hump's scheme, docs/notes/archive/pressure_field.md, "Spray
 that collides"): a jet
 reflected from the end wall (3.6 m/s) met the flow going the other way (2.7 m/s) in the
 spray above the bed.  Both were free surface (p = 0: no pressure keeps free-surface
@@ -28,7 +28,7 @@ particle meets several, their corrections add).
 `pairs` says which pairs: "all"; "surface", a pair of which at least one was free surface at
 the last step's classification (p = 0 imposed: nothing in the projection keeps it apart from
 its neighbour); "surface_both", both were.  In the water below the surface the PPE holds the
-particles apart itself.  Measured on the sill (docs/pressure_field.md, "fluid_contact_pairs"):
+particles apart itself.  Measured on the sill (docs/notes/archive/pressure_field.md, "fluid_contact_pairs"):
 most contacts are surface pairs; no scope changes the reflected bore's height at G4, only
 when its front passes.
 """

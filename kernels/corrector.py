@@ -168,7 +168,7 @@ class PressureCorrector:
                     # gradient there is normal to it; the tangential part a cut support
                     # leaves (the row below's pressure moved with the Dirichlet point) pulls
                     # a surface particle toward its neighbour and pairs the surface row
-                    # (docs/pressure_field.md).  The velocity's gradient only: the
+                    # (docs/notes/archive/pressure_field.md).  The velocity's gradient only: the
                     # position correction's displacement keeps its tangential part.
                     if self.free_surface[i] == 1:
                         n = self.surface.surface_normal(i)
@@ -213,7 +213,7 @@ class PressureCorrector:
                     # The limit: where the error's solve asks a particle to move more than
                     # max_shift in one step its correction is not converging (it overshoots
                     # and flips sign step after step: the dam break at beta 0.999, h/dx 1.0;
-                    # docs/pressure_field.md); the limit keeps such a particle from crossing
+                    # docs/notes/archive/pressure_field.md); the limit keeps such a particle from crossing
                     # the wall-contact distance in one step, and is counted.
                     dr = wpos * dt
                     dn = dr.norm()

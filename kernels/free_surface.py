@@ -12,7 +12,7 @@ extrapolation with the hydrostatic gradient: p_i = max(0, -delta rho0 n.g) (rho0
 a level surface, 0 on a face that looks down, never a tension).  The gradient the momentum
 equation gives, rho0 (g - a), with a_i the particle's acceleration over the last step, was
 tried and measured: the lagged acceleration made the hump's reflected bore 30 % low at
-x/h0 = 6 (docs/pressure_field.md).  With it, a dry wall particle that surface fluid touches
+x/h0 = 6 (docs/notes/archive/pressure_field.md).  With it, a dry wall particle that surface fluid touches
 takes their values extended to it hydrostatically (below), and the corrector's symmetric
 gradient takes the surface's value as its reference (kernels/corrector.py).
 """

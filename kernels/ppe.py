@@ -265,7 +265,7 @@ class PressurePoisson:
         group's edges to the rest of the wall (wet groups and dry particles alike).  Without
         it the wall strip, a column of unknowns beside the water, has nothing under it but
         the compression at the corner and draws its hydrostatic gradient from the water
-        (docs/pressure_field.md).  Along a straight strip the terms cancel; what is left is
+        (docs/notes/archive/pressure_field.md).  Along a straight strip the terms cancel; what is left is
         the support where the strip turns or ends against the outside."""
         h, rho0, g = self.h[None], self.rho0[None], self.gravity[None]
         for a in range(self.N):

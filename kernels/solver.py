@@ -69,7 +69,7 @@ _CONSTANTS = [
     ("wall_contact", float, 0.75),    # in l0: closing speed removed within this of a wall
     # the position correction: the most the error's displacement moves a particle in one
     # step, in l0.  0.1 l0 corrects a 20 % density error in one step; a healthy flow needs
-    # under 0.05 (docs/notes/2026-12-17_position_correction.md)
+    # under 0.05 (docs/notes/archive/pressure_field.md, "The position correction's limit")
     ("position_correction_limit", float, 0.1),
     ("fluid_contact_pairs", str, "surface"),   # "surface" (one of the two) or "all"
     ("wall_wet_by_surface", bool, True),  # a wall under free-surface fluid carries an unknown

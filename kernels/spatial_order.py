@@ -5,10 +5,10 @@ neighbours in space are neighbours in memory, the rows stream through the caches
 lays its fluid out in its own order (row by row of a reservoir 620 particles long on the sill),
 and the flow mixes it further: on the sill at dx 0.025 the step grew from 64 to 126-139 ms
 over 40 s at a constant particle count, and sorting its final state's fluid by cell took a
-sixth off the step (docs/solver_speed.md).  So every `interval` steps, at the start of a
+sixth off the step (docs/notes/archive/solver_speed.md).  So every `interval` steps, at the start of a
 step, the fluid slots are filled again in the Z (Morton) order of the neighbour grid's cells,
 and the neighbour list is built afresh.  Off by default: on the sill's state at t = 7.1 s
-and on the hump it gained nothing measurable on this CPU (docs/solver_speed.md).
+and on the hump it gained nothing measurable on this CPU (docs/notes/archive/solver_speed.md).
 
 Only fluid slots are permuted among themselves: walls and dummies do not move (they keep
 the scene's order, which follows the walls), and kind, wall_of and c_dummy are the same for

@@ -408,7 +408,7 @@ def test_wall_hydrostatic_flux_supports_the_tank_at_the_first_step(ti_debug):
     # a hydrostatic gradient with nothing under them but the corner's compression: they draw
     # pressure from the water, which at the first step at rest stands at 0.79 of rho0 g (H - y)
     # on the bed (dx 0.04, dt 0.004 s, the position correction's velocity solve) and falls at
-    # 0.24 g dt; with the strip's flux 0.99 and 0.006 g dt (docs/pressure_field.md)
+    # 0.24 g dt; with the strip's flux 0.99 and 0.006 g dt (docs/notes/archive/pressure_field.md)
     def first_step(flux):
         sol, s, ps = tank_solver(wall_hydrostatic_flux=flux, density_error_correction="position",
                                  courant=0.4, dt_max=0.004, surface_coef=0.0, error_cg_tol=0.01)

@@ -71,7 +71,7 @@ def test_coarsest_dx_open_channel(tmp_path):
 def test_open_channel_extremes(tmp_path, over):
     """ozmen2014 (the position correction at Courant 0.4) at dx = 0.05 for 2 s at the
     free-surface threshold's and the smoothing length's extremes, where the dam break's
-    error correction overshoots (docs/pressure_field.md, "The position correction's limit")."""
+    error correction overshoots (docs/notes/archive/pressure_field.md, "The position correction's limit")."""
     sc, s, summary, rd = run(tmp_path, "ozmen2014", dx=0.05, t_end=2.0, output_interval=1.0,
                              **over)
     assert_stable(sc, s, summary, rd, s["h0"])
@@ -184,7 +184,7 @@ def test_tank_surface_row_holds_at_the_large_step(tmp_path):
     0.0-1.8 dx within 3 s and the row broke up by 4 s (0.18 m/s at 4.5 s).  Measured with
     the normal gradient at dt_max 0.005 for 60 s (12,000 steps): gaps 0.88-1.02 dx, 30
     surface particles throughout, the largest speed 0.013-0.016 m/s after the start's
-    0.08 m/s, interior error 0.42 % (docs/pressure_field.md, "The surface row pairs")."""
+    0.08 m/s, interior error 0.42 % (docs/notes/archive/pressure_field.md, "The surface row pairs")."""
     sc, s, summary, rd = run(tmp_path, "hydrostatic", threads=1, t_end=10.0, output_interval=1.0,
                              surface_coef=0.0, dt_max=0.005)
     assert_stable(sc, s, summary, rd, s["depth"])

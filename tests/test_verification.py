@@ -21,7 +21,7 @@ def hydrostatic_run(tmp_path_factory):
 def test_hydrostatic_pressure(hydrostatic_run):
     # at rest, p = rho0 g (H - y) in the interior (RMS over interior fluid, relative to rho0 g H).
     # The scene's default free_surface_pressure extrapolated puts p = 0 where the water ends
-    # (docs/pressure_field.md): measured 0.18-0.76 % at dx = 0.02 over 3 runs at round-off
+    # (docs/notes/archive/pressure_field.md): measured 0.18-0.76 % at dx = 0.02 over 3 runs at round-off
     # (isph validate --quality quick), 0.43 +- 0.04 % at dx 0.01; with the paper's p = 0 at
     # the surface particles' centres 2.05 +- 0.02 % (half a spacing's weight missing)
     m = hydrostatic_run[3]["metrics"]
