@@ -387,6 +387,12 @@ class SceneRun:
         self.stream("pressures", "pressures.csv", ["t"] + list(self.pressure_points)).write(
             {"t": self.solver.t, **vals})
 
+    def write_wall_loads(self, sim):
+        from app.wall_loads import wall_loads
+        vals = wall_loads(self.segments, self.current_state(), self.s["dx"])
+        self.stream("wall_loads", "wall_loads.csv", ["t"] + list(vals)).write(
+            {"t": self.solver.t, **vals})
+
     def write_profiles(self, sim):
         s, solver = self.s, self.solver
         while self.profile_k < len(self.ptimes) and solver.t + 1e-12 >= self.ptimes[self.profile_k]:
@@ -490,6 +496,9 @@ class SceneRun:
         self.pressure_points = scene.pressure_probes(s)
         if self.pressure_points:
             sim.add_callback("pressures", self.write_pressures, TimeInterval(s["gauge_interval"]))
+        self.segments = scene.wall_segments(s)
+        if self.segments:
+            sim.add_callback("wall_loads", self.write_wall_loads, TimeInterval(s["gauge_interval"]))
         self.ptimes = sorted(scene.profile_times(s))
         self.pxs = np.asarray(scene.profile_x(s), dtype=float)
         if self.ptimes and len(self.pxs):
@@ -510,7 +519,7 @@ class SceneRun:
             # the streams the checkpoint knew are cut back now, before anything is appended
             for key, fname in (("log", "log.csv"), ("gauges", "gauges.csv"),
                                ("probes", "probes.csv"), ("profiles", "profiles.csv"),
-                               ("pressures", "pressures.csv")):
+                               ("pressures", "pressures.csv"), ("wall_loads", "wall_loads.csv")):
                 if key in self.offsets and os.path.exists(self.path(fname)):
                     with open(self.path(fname)) as f:
                         cols = f.readline().strip().split(",")
@@ -633,6 +642,10 @@ class SceneRun:
             # units of rho0 g H
             summary["pressure_field"] = run_quality([load_snapshot(f) for f in snaps],
                                                     s["dx"], 1000.0 * 9.81 * H)
+        if self.segments and os.path.exists(self.path("wall_loads.csv")):
+            from app.wall_loads import load_summary
+            summary["wall_loads"] = load_summary(read_csv(self.path("wall_loads.csv")),
+                                                 self.segments)
         if not error:
             try:
                 summary["metrics"] = scene.metrics(s, run)
@@ -646,6 +659,11 @@ class SceneRun:
                               title=f"{scene.name}: t = {final_t:.3f} s"
                               + (" (last good state)" if error else ""), outlines=ps.outlines,
                               vrange=scene.pressure_colour_range(s))
+                if os.path.exists(self.path("wall_loads.csv")) and self.segments:
+                    from app.wall_loads import plot_wall_loads
+                    plot_wall_loads(read_csv(self.path("wall_loads.csv")), self.segments,
+                                    self.path("wall_loads.png"),
+                                    title=f"{scene.name}: wall loads (dx = {s['dx']:g} m)")
                 if os.path.exists(self.path("pressures.csv")):
                     plot_pressure_probes(read_csv(self.path("pressures.csv")),
                                          self.path("pressures.png"), title=f"{scene.name}: "

@@ -1,11 +1,13 @@
 """`isph validate`: every validation case of the project, run N times, against the experiment
 and the source paper's own result.
 
-    isph validate [--quality quick|paper] [--repeat N] [--jobs N] [--threads N] [--scheduler ADDRESS]
+    isph validate [--quality quick|paper|convergence] [--repeat N] [--jobs N] [--threads N] [--scheduler ADDRESS]
                   [--cases a,b] [--set key=value ...] --out DIR
 
 Each case is a scene at the spacings of the quality asked for: `quick` (coarse, about 15
-minutes on 2 cores with N = 3) or `paper` (the papers' resolutions: hours here). The N runs
+minutes on 2 cores with N = 3), `paper` (the papers' resolutions: hours here) or
+`convergence` (a resolution study: each case at three spacings, the error of each measure at
+each, the observed order between the two finest and a figure of error against dx). The N runs
 of a case differ only at round-off level: the fluid particles start displaced by normal
 random offsets of sd 1e-6 dx (`perturbation`), seed k for run k. The runs go through the
 sweep's executors (local processes, --jobs at a time, or a Dask cluster with --scheduler),
@@ -84,7 +86,106 @@ CASES = [
          cost_s={"quick": 300, "paper": 4600}),
 ]
 
-QUALITY_REPEAT = {"quick": 3, "paper": 3}
+QUALITY_REPEAT = {"quick": 3, "paper": 3, "convergence": 3}
+
+# the resolution study's spacings, coarse to fine (dx halves or nearly so); the measures whose
+# order is computed are the case's first (its experiment's), not the pressure field's
+CONVERGENCE_LEVELS = {
+    "hydrostatic": [{"dx": 0.04, "t_end": 2.0}, {"dx": 0.02, "t_end": 2.0},
+                    {"dx": 0.01, "t_end": 2.0}],
+    "martin_moyce": [{"dx": 0.05715 / 10}, {"dx": 0.05715 / 20}, {"dx": 0.05715 / 40}],
+    "ozmen2014": [{"dx": 0.02}, {"dx": 0.014}, {"dx": 0.01}],
+    "sill": [{"dx": 0.1, "t_end": 40.0}, {"dx": 0.05, "t_end": 40.0},
+             {"dx": 0.025, "t_end": 40.0}],
+}
+# one-thread seconds a run at each level (the longest first), from the quick and paper costs
+CONVERGENCE_COST_S = {"hydrostatic": [6, 22, 89], "martin_moyce": [4, 11, 65],
+                      "ozmen2014": [100, 175, 480], "sill": [400, 1200, 4600]}
+
+
+def convergence_cases(cases):
+    """Each case as one pseudo-case a spacing, named CASE/dx=DX (its runs under
+    runs/CASE/dx=DX/rK)."""
+    out = []
+    for c in cases:
+        for level, cost in zip(CONVERGENCE_LEVELS[c.name], CONVERGENCE_COST_S[c.name]):
+            out.append(Case(f"{c.name}/dx={level['dx']:.6g}", c.scene, c.title,
+                            {"convergence": dict(level)}, c.measures,
+                            cost_s={"convergence": cost}))
+    return out
+
+
+def observed_order(dx, err):
+    """p of err ~ dx^p between successive spacings: log(e1/e2)/log(dx1/dx2), None where an
+    error is missing or not positive."""
+    out = []
+    for (d1, e1), (d2, e2) in zip(zip(dx, err), zip(dx[1:], err[1:])):
+        if e1 is None or e2 is None or e1 <= 0 or e2 <= 0 or d1 == d2:
+            out.append(None)
+        else:
+            out.append(math.log(e1 / e2) / math.log(d1 / d2))
+    return out
+
+
+def convergence_table(result: dict, cases) -> dict:
+    """{case: {"dx": [...], "measures": {key: {"label", "unit", "mean": [...], "sd": [...],
+    "n": [...], "order": [...], "finest_no_worse": bool or None}}}} from the pseudo-cases'
+    results.  finest_no_worse: the finest spacing's mean no larger than the middle one's
+    beyond twice the standard error of their difference."""
+    table = {}
+    for c in cases:
+        levels = CONVERGENCE_LEVELS[c.name]
+        names = [f"{c.name}/dx={lv['dx']:.6g}" for lv in levels]
+        got = [result["cases"].get(n) for n in names]
+        dx = [lv["dx"] for lv in levels]
+        meas = {}
+        for m in c.measures:
+            rows = [(g or {}).get("measures", {}).get(m.key, {}) for g in got]
+            mean = [r.get("mean") for r in rows]
+            sd = [r.get("sd") for r in rows]
+            n = [r.get("n") or 0 for r in rows]
+            ok = None
+            if len(mean) >= 2 and mean[-1] is not None and mean[-2] is not None:
+                se = math.sqrt(sum((sd[k] or 0.0) ** 2 / max(n[k], 1) for k in (-1, -2)))
+                ok = mean[-1] - mean[-2] <= 2.0 * se
+            meas[m.key] = {"label": m.label, "unit": m.unit, "mean": mean, "sd": sd, "n": n,
+                           "order": observed_order(dx, mean), "finest_no_worse": ok}
+        table[c.name] = {"dx": dx, "measures": meas}
+    return table
+
+
+def plot_convergence(table: dict, out_dir: str) -> list:
+    """convergence_CASE.png: each of the case's experiment measures against dx (log-log),
+    the means with +- one standard deviation."""
+    import matplotlib
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+    files = []
+    for name, t in table.items():
+        keys = [k for k in t["measures"] if not k.startswith("pressure_field.")]
+        if not keys:
+            continue
+        fig, ax = plt.subplots(figsize=(6, 4))
+        for k in keys:
+            m = t["measures"][k]
+            pts = [(d, e, s or 0.0) for d, e, s in zip(t["dx"], m["mean"], m["sd"])
+                   if e is not None and e > 0]
+            if pts:
+                d, e, s = zip(*pts)
+                ax.errorbar(d, e, yerr=s, marker="o", capsize=3, label=f"{m['label']} [{m['unit']}]")
+        ax.set_xscale("log")
+        ax.set_yscale("log")
+        ax.set_xlabel("dx [m]")
+        ax.set_ylabel("error")
+        ax.set_title(f"{name}: error against dx (mean +- sd)")
+        ax.grid(True, which="both", alpha=0.3)
+        ax.legend(fontsize=7)
+        fig.tight_layout()
+        f = f"convergence_{name}.png"
+        fig.savefig(os.path.join(out_dir, f), dpi=120)
+        plt.close(fig)
+        files.append(f)
+    return files
 
 
 def case_names():
@@ -173,13 +274,15 @@ def run_validation(quality="quick", repeat=None, jobs=1, scheduler=None, cases=N
     from app.sweep import DaskExecutor, LocalExecutor, resumable, reusable, run_task
     from scenes import get_scene
     if quality not in QUALITY_REPEAT:
-        raise SettingError(f"--quality must be quick or paper, got {quality!r}")
+        raise SettingError(f"--quality must be one of {', '.join(QUALITY_REPEAT)}, "
+                           f"got {quality!r}")
     repeat = QUALITY_REPEAT[quality] if repeat is None else int(repeat)
     if repeat < 1:
         raise SettingError(f"--repeat must be at least 1, got {repeat}")
     if int(threads) < 1:
         raise SettingError(f"--threads must be at least 1, got {threads}")
-    chosen = select_cases(cases)
+    base_cases = select_cases(cases)
+    chosen = convergence_cases(base_cases) if quality == "convergence" else base_cases
     tasks = plan_tasks(chosen, quality, repeat, sets or {}, out, threads=int(threads))
     os.makedirs(out, exist_ok=True)
     t0 = time.time()
@@ -237,6 +340,9 @@ def run_validation(quality="quick", repeat=None, jobs=1, scheduler=None, cases=N
             "runs": runs, "measures": meas, "mean_wall_time_s": statistics(walls)["mean"],
             "figures": [os.path.join(shown, f) for f in figs]}
     result["all_finished"] = ok
+    if quality == "convergence":
+        result["convergence"] = convergence_table(result, base_cases)
+        result["convergence_figures"] = plot_convergence(result["convergence"], out)
     write_json(os.path.join(out, "validation.json"), result)
     from app.output import atomic_write_text
     atomic_write_text(os.path.join(out, "validation.md"), validation_markdown(result))
@@ -282,6 +388,23 @@ def validation_markdown(r: dict) -> str:
         if c["figures"]:
             L += [""] + [f"![{os.path.basename(f)}]({f})" for f in c["figures"]]
         L.append("")
+    for name, t in (r.get("convergence") or {}).items():
+        L += [f"## Convergence: {name}", "",
+              "Each measure's mean +- sd at each dx; the observed order p (error ~ dx^p) "
+              "between successive spacings; whether the finest spacing's error is no larger "
+              "than the middle one's beyond twice the standard error of their difference.", "",
+              "| measure | unit | " + " | ".join(f"dx {d:.4g}" for d in t["dx"]) +
+              " | order | finest no worse |", "|---|---|" + "---|" * len(t["dx"]) + "---|---|"]
+        for key, m in t["measures"].items():
+            u = m["unit"]
+            cells = [f"{_f(e, u)} +- {_f(s, u)}" for e, s in zip(m["mean"], m["sd"])]
+            order = ", ".join("-" if p is None else f"{p:.2f}" for p in m["order"])
+            fin = {None: "-", True: "yes", False: "no"}[m["finest_no_worse"]]
+            L.append(f"| {m['label']} | {u} | " + " | ".join(cells) + f" | {order} | {fin} |")
+        f = f"convergence_{name}.png"
+        if f in (r.get("convergence_figures") or []):
+            L += ["", f"![{f}]({f})"]
+        L.append("")
     return "\n".join(L)
 
 
@@ -299,9 +422,10 @@ def add_validate_parser(sub):
     v = sub.add_parser("validate", help="run every validation case N times and tabulate it "
                        "against the experiments and the paper",
                        description=__doc__.split("\n\n", 2)[2] if __doc__ else None)
-    v.add_argument("--quality", default="quick", choices=["quick", "paper"],
+    v.add_argument("--quality", default="quick", choices=list(QUALITY_REPEAT),
                    help="quick: coarse spacings (about 15 min on 2 cores); paper: the papers' "
-                   "resolutions (hours)")
+                   "resolutions (hours); convergence: each case at three spacings, the "
+                   "observed order and a figure of error against dx")
     v.add_argument("--repeat", type=int, default=None, help="runs a case (default 3)")
     v.add_argument("--jobs", type=int, default=2, help="runs at a time on this machine")
     v.add_argument("--threads", type=int, default=1,

@@ -45,7 +45,7 @@ class Spec:
     """One setting: its type, range, unit, meaning and (for a shared setting) its default.
 
     kind: 'float', 'int', 'str', 'bool', 'floats' (a list of numbers), 'points' (a mapping
-    of names to [x, y]).  `group` sorts the reference page; `solver` marks a setting that
+    of names to [x, y]), 'segments' (a mapping of names to [[x0, y0], [x1, y1]]).  `group` sorts the reference page; `solver` marks a setting that
     is one of SolverParams' fields."""
 
     def __init__(self, kind, help, min=None, max=None, choices=None, nullable=False,
@@ -118,6 +118,28 @@ class Spec:
                     raise SettingError(f"setting '{name}': {k!r} is not a usable name "
                                        f"(non-empty, no commas)")
                 out[str(k)] = [float(xy[0]), float(xy[1])]
+            v = out
+        elif self.kind == "segments":
+            if not isinstance(v, dict):
+                raise SettingError(f"setting '{name}' must be a mapping of names to "
+                                   f"[[x0, y0], [x1, y1]], got {v!r} (e.g. {{far_wall: "
+                                   f"[[1.6, 0], [1.6, 0.6]]}})")
+            out = {}
+            for k, seg in v.items():
+                ok = isinstance(seg, (list, tuple)) and len(seg) == 2 and all(
+                    isinstance(p, (list, tuple)) and len(p) == 2 and
+                    all(_is_number(_yaml_float(c)) and math.isfinite(float(_yaml_float(c)))
+                        for c in p) for p in seg)
+                if not ok:
+                    raise SettingError(f"setting '{name}': segment {k!r} must be "
+                                       f"[[x0, y0], [x1, y1]] (finite numbers, m), got {seg!r}")
+                a, b = [[float(_yaml_float(c)) for c in p] for p in seg]
+                if a == b:
+                    raise SettingError(f"setting '{name}': segment {k!r} has zero length")
+                if not str(k) or "," in str(k):
+                    raise SettingError(f"setting '{name}': {k!r} is not a usable name "
+                                       f"(non-empty, no commas)")
+                out[str(k)] = [a, b]
             v = out
         return v
 
@@ -236,6 +258,10 @@ SHARED_SETTINGS = {
     "pressure_probes": _S("points", {}, "points {name: [x, y]} whose pressure (a Shepard "
                           "average of the fluid within 2h) is written to pressures.csv every "
                           "gauge_interval", "m", "run"),
+    "wall_segments": _S("segments", {}, "named segments of the walls {name: [[x0, y0], "
+                        "[x1, y1]]} (on the boundary line) whose force per unit width, mean "
+                        "pressure and impulse are written to wall_loads.csv every "
+                        "gauge_interval", "m", "run"),
     "pressure_colour": _S("str", "symmetric", "pressure colours of reports, the GUI and "
                           "frames: symmetric (a fixed scale -P..P, tension in blue) or "
                           "percentile (the 1st..99th percentile of each frame)", "", "run",

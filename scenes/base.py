@@ -240,6 +240,12 @@ class Scene:
         pts = s.get("pressure_probes") or {}
         return {str(k): (float(v[0]), float(v[1])) for k, v in pts.items()}
 
+    def wall_segments(self, s: dict) -> dict:
+        """{name: ((x0, y0), (x1, y1))} of the wall segments whose load the run records in
+        wall_loads.csv (app/wall_loads.py): the setting `wall_segments`, else none."""
+        segs = s.get("wall_segments") or {}
+        return {str(k): (tuple(v[0]), tuple(v[1])) for k, v in segs.items()}
+
     def probes(self, s: dict, state: dict) -> dict:
         """Scalars sampled every gauge_interval (written to probes.csv)."""
         return {}

@@ -12,3 +12,5 @@ output_interval: 0.02
 gauge_interval: 0.002
 # pressure on the bed at the left wall (under the column) and at the far wall (the impact)
 pressure_probes: {left_wall_bed: [0.0015, 0.0015], far_wall_bed: [0.4557, 0.0015]}
+# the load on the far wall (force per unit width, mean pressure, impulse: wall_loads.csv)
+wall_segments: {far_wall: [[0.4572, 0.0], [0.4572, 0.2286]]}

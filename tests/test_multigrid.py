@@ -136,7 +136,9 @@ def test_cg_with_multigrid_matches_jacobi_in_fewer_iterations(ti_debug):
     out = {}
     for pre in ["jacobi", "multigrid"]:
         ps = sc.create_particles(s)
-        sol = ISPHSolver(ps, SolverParams(h_over_dx=s["h_over_dx"], cg_preconditioner=pre))
+        # one PPE (the paper scheme's single solve): the iteration counts are one lane's
+        sol = ISPHSolver(ps, SolverParams(h_over_dx=s["h_over_dx"], cg_preconditioner=pre,
+                                          density_error_correction="velocity"))
         for _ in range(3):
             sol.step(DT)
         step_to_ppe(sol, DT)

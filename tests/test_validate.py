@@ -121,3 +121,47 @@ def test_validate_threads_reach_every_run_and_the_table(tmp_path):
     assert "(one thread a run)" in validation_markdown({**r, "jobs": None})
     assert main(["validate", "--threads", "0", "--out", str(tmp_path / "v")]) == 2
     assert not (tmp_path / "v").exists()
+
+
+def test_observed_order_and_the_finest_check():
+    from app.validate import observed_order
+    # e = dx^2: order 2 between each pair; a missing or zero error gives no order
+    assert observed_order([0.04, 0.02, 0.01], [16.0, 4.0, 1.0]) == pytest.approx([2.0, 2.0])
+    assert observed_order([0.04, 0.02, 0.01], [1.0, None, 0.0]) == [None, None]
+
+
+def test_convergence_table_from_level_results():
+    from app.validate import CASES, convergence_table
+    case = [c for c in CASES if c.name == "hydrostatic"][0]
+    key = case.measures[0].key
+
+    def level(mean, sd):
+        return {"measures": {key: {"mean": mean, "sd": sd, "n": 3}}}
+    result = {"cases": {"hydrostatic/dx=0.04": level(4.0, 0.1),
+                        "hydrostatic/dx=0.02": level(2.0, 0.1),
+                        "hydrostatic/dx=0.01": level(2.1, 0.1)}}
+    t = convergence_table(result, [case])["hydrostatic"]
+    m = t["measures"][key]
+    assert t["dx"] == [0.04, 0.02, 0.01] and m["mean"] == [4.0, 2.0, 2.1]
+    assert m["order"][0] == pytest.approx(1.0)
+    assert m["finest_no_worse"] is True             # 0.1 above, within 2 se = 0.163
+    result["cases"]["hydrostatic/dx=0.01"] = level(2.5, 0.1)
+    assert convergence_table(result, [case])["hydrostatic"]["measures"][key][
+        "finest_no_worse"] is False
+
+
+def test_convergence_study_runs_three_spacings_and_draws_the_figure(tmp_path):
+    # the tank at its three spacings, one run each, for a few steps: the table, the orders
+    # and the figure are written
+    from app.cli import main
+    out = str(tmp_path / "conv")
+    assert main(["validate", "--quality", "convergence", "--cases", "hydrostatic", "--repeat",
+                 "1", "--set", "t_end=0.02", "--jobs", "2", "--out", out]) == 0
+    r = json.load(open(os.path.join(out, "validation.json")))
+    t = r["convergence"]["hydrostatic"]
+    assert t["dx"] == [0.04, 0.02, 0.01]
+    m = t["measures"]["pressure_rms_error"]
+    assert all(v is not None for v in m["mean"]) and len(m["order"]) == 2
+    assert os.path.getsize(os.path.join(out, "convergence_hydrostatic.png")) > 5000
+    md = open(os.path.join(out, "validation.md")).read()
+    assert "## Convergence: hydrostatic" in md and "| finest no worse |" in md
