@@ -11,7 +11,8 @@ def _builtin():
     from scenes.dambreak import DamBreak
     from scenes.hydrostatic import Hydrostatic
     found = {c.name: c for c in (Hydrostatic, DamBreak)}
-    for mod, cls in (("scenes.ozmen2014", "Ozmen2014"), ("scenes.sill", "Sill")):
+    for mod, cls in (("scenes.ozmen2014", "Ozmen2014"), ("scenes.sill", "Sill"),
+                     ("scenes.lobovsky2014", "Lobovsky2014")):
         try:
             m = importlib.import_module(mod)
         except ModuleNotFoundError:
