@@ -374,7 +374,7 @@ def test_wall_hydrostatic_flux_against_its_formula(ti_debug):
     # the group along the wall; fluid rows unchanged
     dt = 0.004
     on, s, ps = tank_solver(wall_hydrostatic_flux=True)
-    off, _, _ = tank_solver()
+    off, _, _ = tank_solver(wall_hydrostatic_flux=False)
     step_to_ppe(on, dt)
     step_to_ppe(off, dt)
     rhs_on, rhs_off = on.ppe.rhs.to_numpy(), off.ppe.rhs.to_numpy()
@@ -411,7 +411,11 @@ def test_wall_hydrostatic_flux_supports_the_tank_at_the_first_step(ti_debug):
     # on the bed (dx 0.04, dt 0.004 s, the position correction's velocity solve) and falls at
     # 0.24 g dt; with the strip's flux 0.99 and 0.006 g dt (docs/notes/archive/pressure_field.md)
     def first_step(flux):
+        # (measured with p = 0 at the surface particles and their full gradient, the defaults
+        # when this was measured)
         sol, s, ps = tank_solver(wall_hydrostatic_flux=flux, density_error_correction="position",
+                                 free_surface_pressure="zero", surface_pressure_gradient="full",
+                                 fluid_contact=0.0,
                                  courant=0.4, dt_max=0.004, surface_coef=0.0, error_cg_tol=0.01)
         sol.step(0.004)
         x, p, v = sol.x.to_numpy(), sol.p.to_numpy(), sol.v.to_numpy()

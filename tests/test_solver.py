@@ -129,8 +129,11 @@ def ppe(ti_debug):
     sc = Hydrostatic()
     s = sc.resolve({"dx": 0.05})
     ps = sc.create_particles(s)
-    # Jacobi: the CG bound below is Jacobi's (the multigrid has tests/test_multigrid.py)
-    sol = ISPHSolver(ps, SolverParams(h_over_dx=s["h_over_dx"], cg_preconditioner="jacobi"))
+    # Jacobi: the CG bound below is Jacobi's (the multigrid has tests/test_multigrid.py); one
+    # PPE with p = 0 on the free surface (the paper scheme's solve: the laws below are its)
+    sol = ISPHSolver(ps, SolverParams(h_over_dx=s["h_over_dx"], cg_preconditioner="jacobi",
+                                      density_error_correction="velocity",
+                                      free_surface_pressure="zero"))
     step_to_ppe(sol, DT)          # raises SolverError on a PPE row overflow
     A, unknown = dense_matrix(sol)
     idx = np.flatnonzero(unknown)
