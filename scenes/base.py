@@ -19,11 +19,11 @@ import yaml
 from kernels.settings import (SHARED_DEFAULTS, SHARED_SETTINGS, SettingError, Spec,  # noqa: F401
                               scheme_step_defaults)
 
-# the shared settings a scene's own defaults may set: its resolution, physics and outputs;
-# never a scheme's numerics (the time step, the pressure solve, the scheme), so that a
-# scene of one's own runs exactly the scheme the built-in scenes run
+# the shared settings a scene's own defaults may set: its resolution, physics and outputs,
+# and a named scheme (a documented bundle, tested on every scene); never a scheme's
+# numerics one by one (the time step, the pressure solve)
 SCENE_SETTABLE = {k for k, v in SHARED_SETTINGS.items()
-                  if v.group in ("physics", "run") or k == "dx"}
+                  if v.group in ("physics", "run") or k in ("dx", "scheme")}
 
 
 class SceneError(SettingError):

@@ -18,3 +18,7 @@ output_interval: 0.5
 gauge_interval: 0.02
 # pressure on the sill's upstream face (midway up) and at the foot of the downstream end wall
 pressure_probes: {sill_face: [27.0, 0.215], end_wall: [37.98, 0.02]}
+# the named scheme for a thin still pool on a slope (kernels/settings.py, SCHEMES): under
+# the default isph scheme the pool's edge on the sill face accelerates to 0.15-0.21 m/s
+# within 0.5 s (at 4 ms and at 2 ms a step), under this one to 0.07 m/s
+scheme: still_pool

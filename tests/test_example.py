@@ -4,6 +4,8 @@ import os
 import subprocess
 import sys
 
+import pytest
+
 import numpy as np
 
 from app.output import read_csv
@@ -12,6 +14,7 @@ ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 EXAMPLE = os.path.join(ROOT, "examples", "custom_hump.py")
 
 
+@pytest.mark.slow
 def test_example_script_runs_and_plots_a_gauge(tmp_path):
     out = tmp_path / "run"
     r = subprocess.run([sys.executable, EXAMPLE, "--dx", "0.02", "--t-end", "0.4", "--out",

@@ -76,6 +76,7 @@ def xdotool(*args, display, timeout=30):
                           capture_output=True, text=True, timeout=timeout)
 
 
+@pytest.mark.slow
 def test_gui_app_keys_frames_and_screenshot(xdisplay, tmp_path, monkeypatch):
     monkeypatch.setenv("DISPLAY", xdisplay)
     sc = get_scene("hydrostatic")
@@ -140,6 +141,7 @@ def test_gui_app_keys_frames_and_screenshot(xdisplay, tmp_path, monkeypatch):
         app.close()
 
 
+@pytest.mark.slow
 def test_isph_gui_end_to_end_with_xdotool(xdisplay, tmp_path):
     """`isph gui hydrostatic` on Xvfb: s saves a PNG of the window, q quits with code 0."""
     if shutil.which("xdotool") is None:
@@ -241,6 +243,7 @@ def colour_pixels(png_path, color, tol=30):
     return cols, rows
 
 
+@pytest.mark.slow
 def test_gui_experiment_overlay_markers_panel_and_keys(xdisplay, tmp_path, monkeypatch):
     # the measured point is drawn where the renderer maps it, only while it is due; the
     # panel's live line lies inside the panel; h hides the panel, g cycles gauge -> probe
@@ -286,6 +289,7 @@ def test_gui_experiment_overlay_markers_panel_and_keys(xdisplay, tmp_path, monke
         app.close()
 
 
+@pytest.mark.slow
 def test_recorded_frames_with_overlay(tmp_path):
     # --record --overlay: the frames carry the measured point (headless ti.GUI, no display)
     from app.recording import FrameRecorder

@@ -49,6 +49,7 @@ def stencil_to_dense(mg, level):
     return M
 
 
+@pytest.mark.slow
 def test_galerkin_operators_are_pt_a_p(mg_case):
     # level 1 is P^T A P with P the aggregation by cell, each further level the same product
     # of the level above with 2 x 2 aggregation; no PPE entry fell outside the stencil
@@ -74,6 +75,7 @@ def test_galerkin_operators_are_pt_a_p(mg_case):
         assert np.allclose(coarse, coarse.T, rtol=0, atol=1e-10 * np.abs(coarse).max())
 
 
+@pytest.mark.slow
 def test_coarsest_factor_solves_the_coarsest_level(mg_case):
     # the dense Cholesky factor L of the coarsest level: L L^T equals its operator on the
     # cells that hold water (empty cells carry the identity)
@@ -87,6 +89,7 @@ def test_coarsest_factor_solves_the_coarsest_level(mg_case):
     assert np.abs(LLt[sub] - Ac[sub]).max() <= 1e-9 * np.abs(Ac).max()
 
 
+@pytest.mark.slow
 def test_vcycle_is_symmetric_and_positive(mg_case, ti_debug):
     # CG needs M symmetric positive definite: x.(M y) = y.(M x) to round-off, x.(M x) > 0,
     # and M r vanishes off the unknowns
@@ -126,6 +129,7 @@ def test_vcycle_is_symmetric_and_positive(mg_case, ti_debug):
     assert kappa_mg * 10 < kappa_j, (kappa_mg, kappa_j)
 
 
+@pytest.mark.slow
 def test_cg_with_multigrid_matches_jacobi_in_fewer_iterations(ti_debug):
     # the same PPE solved to 1e-8 with either preconditioner: the same pressure (to the
     # tolerance), the multigrid in a third of the iterations or fewer

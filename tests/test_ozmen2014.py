@@ -250,6 +250,7 @@ def _snapshots(out):
     return [load_snapshot(os.path.join(d, f)) for f in sorted(os.listdir(d))]
 
 
+@pytest.mark.slow
 def test_coarse_run_is_stable_and_contained(scene, coarse_run):
     s, out, summary = coarse_run
     assert summary["status"] == "finished"
@@ -273,6 +274,7 @@ def test_coarse_run_is_stable_and_contained(scene, coarse_run):
         assert y.max() < s["wall_height"]
 
 
+@pytest.mark.slow
 def test_coarse_run_front_passes_the_crest(coarse_run):
     s, out, summary = coarse_run
     from app.output import read_csv
@@ -285,6 +287,7 @@ def test_coarse_run_front_passes_the_crest(coarse_run):
     assert summary["metrics"]["front_final"] > 3.5
 
 
+@pytest.mark.slow
 def test_coarse_run_outflow_leaves_for_good(scene, coarse_run):
     s, out, summary = coarse_run
     end = scene.channel_end(s)
@@ -305,6 +308,7 @@ def test_coarse_run_outflow_leaves_for_good(scene, coarse_run):
     assert gone.sum() == log["removed"][np.searchsorted(log["t"], snaps[-1]["t"] - 1e-9)]
 
 
+@pytest.mark.slow
 def test_coarse_run_report(coarse_run):
     s, out, summary = coarse_run
     m = summary["metrics"]

@@ -5,6 +5,8 @@ its capacity stops the step with an error that says so."""
 import numpy as np
 import pytest
 
+pytestmark = pytest.mark.slow     # whole-scene PPEs in debug mode: minutes
+
 from ppe_helpers import dense_matrix, step_to_ppe
 
 DT = 2e-3

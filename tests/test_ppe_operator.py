@@ -4,6 +4,8 @@ pressure from CG."""
 import numpy as np
 import pytest
 
+pytestmark = pytest.mark.slow     # whole-scene PPEs in debug mode: minutes
+
 from ppe_helpers import step_to_ppe
 
 DT = 2e-3

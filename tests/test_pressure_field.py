@@ -201,6 +201,7 @@ def assert_clean_dam_break(tmp_path, **settings):
     assert pf["mean_local_noise"] <= 0.035 and pf["max_local_noise"] <= 0.09
     assert summary["metrics"]["front_mean_rel_error"] < 0.11      # the front no worse
 
+@pytest.mark.slow
 def test_position_error_correction_splits_the_source(ti_debug):
     # Law (density_error_correction "position"): the velocity solve's right-hand side is the
     # velocity mode's less the carried error's share, V_i err_i / (rho0 dt^2), which is
@@ -251,6 +252,7 @@ def test_position_error_correction_splits_the_source(ti_debug):
     assert np.abs((pp + p_err - pv)[far]).max() < 0.05 * np.abs(pv[far]).max()
 
 
+@pytest.mark.slow
 def test_error_solve_stops_at_its_own_tolerance(ti_debug):
     # Law (error_cg_tol): the density error's solve stops at its own relative residual,
     # the velocity's at cg_tol; 0 takes cg_tol.  Same disordered tank, both solved from zero
@@ -275,6 +277,7 @@ def test_error_solve_stops_at_its_own_tolerance(ti_debug):
     assert np.array_equal(p0, p2)                  # the velocity's solve untouched
 
 
+@pytest.mark.slow
 def test_default_scheme_keeps_the_dam_break_pressure_clean_at_the_papers_step(tmp_path):
     # Bound: the Martin & Moyce column to t = 0.16 s (snapshots every 5 ms, one thread) at
     # the default scheme with the paper's small step (Courant 0.1, 0.02 sqrt(l0/g), 2 ms):
@@ -295,6 +298,7 @@ def test_default_dam_break_pressure_is_clean(tmp_path):
     assert_clean_dam_break(tmp_path)
 
 
+@pytest.mark.slow
 def test_position_correction_is_guarded_and_limited(ti_debug):
     # Law (density_error_correction position): the error's displacement d = -dt^2 grad p_err
     # / rho loses its component toward a wall or dummy particle nearer than the wall-contact
@@ -404,6 +408,7 @@ def test_wall_hydrostatic_flux_against_its_formula(ti_debug):
     assert np.all(rhs_on[kind == FLUID] == rhs_off[kind == FLUID])
 
 
+@pytest.mark.slow
 def test_wall_hydrostatic_flux_supports_the_tank_at_the_first_step(ti_debug):
     # Without it the side walls' strips of unknowns (a wall particle and its dummies) carry
     # a hydrostatic gradient with nothing under them but the corner's compression: they draw
@@ -445,6 +450,7 @@ def corrected_tank_step(dt, **over):
     return sol, p, xs, vs, sol.v.to_numpy()
 
 
+@pytest.mark.slow
 def test_dry_wall_value_under_an_extrapolated_surface(ti_debug):
     # Law: with free_surface_pressure extrapolated a wall particle without an unknown takes
     # p_w = max(0, sum_s W_ws (p_s + rho0 g (y_s - y_w)) / sum_s W_ws) over the free-surface

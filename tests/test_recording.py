@@ -245,6 +245,7 @@ def test_recorder_errors_never_fail_the_run(tmp_path, monkeypatch, capsys):
     assert os.path.exists(os.path.join(out, "final.npz"))
 
 
+@pytest.mark.slow
 def test_a_blown_up_run_keeps_its_frames_and_video(tmp_path):
     from app.runner import run_scene
     from app.simulation import BlowUp, IterationInterval

@@ -83,6 +83,7 @@ def reference(tmp_path_factory):
     return out
 
 
+@pytest.mark.slow
 def test_sigint_checkpoints_and_resume_matches(reference, tmp_path):
     out = str(tmp_path / "run")
     proc = start("run", "dambreak", "--out", out, *SETS)
@@ -102,6 +103,7 @@ def test_sigint_checkpoints_and_resume_matches(reference, tmp_path):
     assert_same_run(reference, out)
 
 
+@pytest.mark.slow
 def test_sweep_task_goes_on_from_an_interrupted_runs_checkpoint(reference, tmp_path):
     # isph validate / sweep: a run folder holding an interrupted run of the same settings
     # is resumed, not started again, and the result is the uninterrupted run's
@@ -127,6 +129,7 @@ def test_sweep_task_goes_on_from_an_interrupted_runs_checkpoint(reference, tmp_p
     assert_same_run(reference, out)
 
 
+@pytest.mark.slow
 def test_killed_run_resumes_from_periodic_checkpoint(reference, tmp_path):
     """SIGKILL leaves no chance to write anything: the run goes on from the last periodic
     checkpoint, and the rows written after it are cut away."""
@@ -141,6 +144,7 @@ def test_killed_run_resumes_from_periodic_checkpoint(reference, tmp_path):
     assert_same_run(reference, out)
 
 
+@pytest.mark.slow
 def test_sigterm_exit_code_and_finished_run_extended(tmp_path):
     out = str(tmp_path / "run")
     proc = start("run", "hydrostatic", "--out", out, "--set", "dx=0.05", "--set", "t_end=5",
@@ -170,6 +174,7 @@ def test_resume_refuses_folder_without_checkpoint(tmp_path):
     assert r.returncode == 2 and "no run" in r.stderr
 
 
+@pytest.mark.slow
 def test_recorded_run_resumed_keeps_one_frame_per_time(tmp_path):
     """Frames taken after the checkpoint are dropped on resume, so none is repeated."""
     out = str(tmp_path / "run")

@@ -48,17 +48,23 @@ def test_no_source_file_holds_a_second_list_of_defaults():
                 assert "ENGINE_DEFAULTS" not in text and "SOLVER_KEYS" not in text, f
 
 
+# the one built-in scene that does not run the default scheme, and why (its pool's edge):
+# kernels/settings.py SCHEMES["still_pool"]
+NOT_DEFAULT = {"sill": "still_pool"}
+
+
 @pytest.mark.parametrize("name", scene_names())
-def test_builtin_scenes_set_no_numerics_and_run_the_default_scheme(name):
+def test_builtin_scenes_set_no_numerics_and_run_a_named_scheme(name):
     sc = get_scene(name)
     own = sc.scene_defaults()
     numerics = [k for k in own if k in SHARED_SETTINGS and k not in SCENE_SETTABLE]
     assert numerics == []
     s = sc.resolve({})
-    assert s["scheme"] == "isph"
+    assert s["scheme"] == NOT_DEFAULT.get(name, "isph")
+    steps = SCHEMES[s["scheme"]]["steps"]
     for k in SOLVER_SETTING_KEYS:
         if k not in SCENE_SETTABLE:
-            assert s[k] == SHARED_DEFAULTS[k], (name, k)
+            assert s[k] == steps.get(k, SHARED_DEFAULTS[k]), (name, k)
 
 
 def test_a_scene_that_sets_numerics_in_its_defaults_is_refused():
@@ -84,14 +90,17 @@ def test_a_named_scheme_brings_its_step_and_an_override_still_wins():
         sc.resolve({"scheme": "tuned"})
 
 
-@pytest.mark.parametrize("name", ["hydrostatic", "dambreak", "ozmen2014", "sill"])
-@pytest.mark.parametrize("scheme", list(SCHEMES))
+@pytest.mark.parametrize("name,scheme", [
+    pytest.param(n, k, marks=() if (n, k) == ("dambreak", "isph") else pytest.mark.slow)
+    for n in ("hydrostatic", "dambreak", "ozmen2014", "sill", "lobovsky2014")
+    for k in SCHEMES])
 def test_every_scheme_steps_every_scene(name, scheme):
     # 30 steps of each scene at a coarse spacing under each scheme: finite, every solve
     # converged, the water kept
     from app.runner import make_solver
     sc = get_scene(name)
-    coarse = {"hydrostatic": 0.05, "dambreak": 0.0114, "ozmen2014": 0.05, "sill": 0.1}[name]
+    coarse = {"hydrostatic": 0.05, "dambreak": 0.0114, "ozmen2014": 0.05, "sill": 0.1,
+              "lobovsky2014": 0.03}[name]
     extra = {"settle_time": 0.0} if name == "sill" else {}
     s = sc.resolve({"dx": coarse, "scheme": scheme, **extra})
     solver, ps, _ = make_solver(sc, s, threads=1)

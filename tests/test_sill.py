@@ -156,6 +156,7 @@ def _snapshots(rd):
     return [load_snapshot(f) for f in rd.snapshot_files()]
 
 
+@pytest.mark.slow
 def test_run_stable(scene, run):
     s, out, summary, rd = run
     assert summary["status"] == "finished"
@@ -168,6 +169,7 @@ def test_run_stable(scene, run):
         assert np.all(y > scene.bed_elevation(s, x))
 
 
+@pytest.mark.slow
 def test_run_mass_exact(scene, run):
     s, out, summary, rd = run
     n0 = summary["particles"]["fluid"]
@@ -177,6 +179,7 @@ def test_run_mass_exact(scene, run):
     assert int((rd.final_state["kind"] == FLUID).sum()) == n0
 
 
+@pytest.mark.slow
 def test_pool_at_rest_before_bore(scene, run):
     """The pool is settled before t = 0 (settle_time 1 s: run alone, damped, velocities then
     zeroed).  Measured at dx = 0.05 over the first 0.5 s at the scene's defaults (the position
@@ -210,6 +213,7 @@ def test_pool_at_rest_before_bore(scene, run):
     assert rd.config["settling"]["steps"] > 0
 
 
+@pytest.mark.slow
 def test_front_reaches_G10(scene, run):
     s, out, summary, rd = run
     depth = rd.gauges["G10"] - scene.bed_elevation(s, 25.5)
@@ -221,6 +225,7 @@ def test_front_reaches_G10(scene, run):
     assert np.all(np.abs(rd.gauges["G20"] - 0.15) < 0.01)
 
 
+@pytest.mark.slow
 def test_metrics(run):
     s, out, summary, rd = run
     m = summary["metrics"]
@@ -240,6 +245,7 @@ def test_metrics(run):
     assert m["n_fluid_min"] == m["n_fluid_max"]
 
 
+@pytest.mark.slow
 def test_report(scene, run):
     s, out, summary, rd = run
     text = open(os.path.join(out, "report.md")).read()

@@ -6,10 +6,12 @@ from app.runner import make_solver
 from scenes import get_scene, scene_names
 
 COARSE = {"hydrostatic": {"dx": 0.04}, "dambreak": {"dx": 0.008},
-          "ozmen2014": {"dx": 0.05}, "sill": {"dx": 0.1}}
+          "ozmen2014": {"dx": 0.05}, "sill": {"dx": 0.1}, "lobovsky2014": {"dx": 0.03}}
+SLOW = {"ozmen2014", "sill"}          # their first steps compile the open end / settle: a minute
 
 
-@pytest.mark.parametrize("name", scene_names())
+@pytest.mark.parametrize("name", [pytest.param(n, marks=pytest.mark.slow) if n in SLOW else n
+                                  for n in scene_names()])
 def test_scene_steps(name):
     sc = get_scene(name)
     s = sc.resolve(COARSE.get(name, {}))

@@ -337,6 +337,7 @@ def test_smagorinsky_eddy_viscosity_of_linear_flows(ti_debug, flow):
     assert solver.predictor.max_nu_t[None] >= got.max() * (1 - 1e-12)
 
 
+@pytest.mark.slow
 def test_smagorinsky_off_is_the_laminar_step(ti_debug):
     # turbulence "none" and "smagorinsky" with Cs = 0 take the same steps (nu_t = 0); with
     # Cs > 0 a stirred tank loses more kinetic energy (an eddy viscosity only dissipates)
@@ -400,6 +401,7 @@ def test_wall_shear_factor_is_the_no_slip_shear(ti_debug):
     assert abs(tau / (1000.0 * nu * U * solver.predictor.wall_k_val) - 1.0) < 0.02
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("ks", [0.0, 0.002])
 def test_log_law_wall_shear(ti_debug, ks):
     # wall function: the bed's shear is rho u*^2 with u* of the law of the wall at the first

@@ -70,6 +70,7 @@ def _dambreak(ti_one_thread, interval, **extra):
     return ISPHSolver(sc.create_particles(s), prm)
 
 
+@pytest.mark.slow
 def test_sorted_run_is_the_same_flow(ti_one_thread):
     # the same steps with the fluid re-sorted every 3 steps and never: equal to round-off
     # (the CG stopped at 1e-12, so the solves' tolerance does not hide a relabelling error),
@@ -94,6 +95,7 @@ def test_sorted_run_is_the_same_flow(ti_one_thread):
     assert not np.array_equal(sorted_.x.to_numpy(), sb["x"])
 
 
+@pytest.mark.slow
 def test_checkpoint_in_sorted_order_restores_the_run(ti_one_thread):
     # a checkpoint written after sorts, restored into a fresh solver, continues exactly
     a = _dambreak(ti_one_thread, 2)

@@ -60,6 +60,7 @@ def front_moved(rd):
     return float(rd.probes["front"][-1]) > 2.5 * 0.05715
 
 
+@pytest.mark.slow
 def test_coarsest_dx_open_channel(tmp_path):
     """ozmen2014 at dx = 0.05 (5 particles deep, 465 fluid particles) for 2 s."""
     sc, s, summary, rd = run(tmp_path, "ozmen2014", dx=0.05, t_end=2.0, output_interval=1.0)
@@ -67,6 +68,7 @@ def test_coarsest_dx_open_channel(tmp_path):
     assert summary["particles"]["fluid"] == 93 * 5
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("over", [{"beta": 0.999}, {"h_over_dx": 1.0}])
 def test_open_channel_extremes(tmp_path, over):
     """ozmen2014 (the position correction at Courant 0.4) at dx = 0.05 for 2 s at the
@@ -77,6 +79,7 @@ def test_open_channel_extremes(tmp_path, over):
     assert_stable(sc, s, summary, rd, s["h0"])
 
 
+@pytest.mark.slow
 def test_finest_dx_tank(tmp_path):
     """The hydrostatic tank at dx = 0.004 (15,000 fluid particles) for 0.1 s."""
     sc, s, summary, rd = run(tmp_path, "hydrostatic", dx=0.004, t_end=0.1, output_interval=0.1)
@@ -84,6 +87,7 @@ def test_finest_dx_tank(tmp_path):
     assert vmax < 0.1
 
 
+@pytest.mark.slow
 def test_largest_courant(tmp_path):
     sc, s, summary, rd = run(tmp_path, "dambreak", courant=0.5, **DAM)
     assert_stable(sc, s, summary, rd, DAM_DEPTH)
@@ -105,6 +109,7 @@ def test_fixed_dt_above_limit_refused_with_stop(tmp_path):
     assert os.path.exists(tmp_path / "dambreak" / "INCOMPLETE")
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("nu", [0.0, 1e-4])        # inviscid, 100 x water
 def test_viscosity_extremes(tmp_path, nu):
     sc, s, summary, rd = run(tmp_path, "dambreak", nu=nu, **DAM)
@@ -112,6 +117,7 @@ def test_viscosity_extremes(tmp_path, nu):
     assert front_moved(rd)
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("beta", [0.93, 0.999])
 def test_free_surface_threshold_extremes(tmp_path, beta):
     sc, s, summary, rd = run(tmp_path, "dambreak", beta=beta, **DAM)
@@ -127,6 +133,7 @@ def test_free_surface_threshold_below_limit_refused():
     assert "'beta'" in str(e.value) and "0.93" in str(e.value)
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("h_over_dx", [1.0, 2.0])
 def test_smoothing_length_extremes(tmp_path, h_over_dx):
     """h = l0 and h = 2 l0 (the neighbour capacity grows with h: 104 per particle at 2 l0)."""
@@ -135,6 +142,7 @@ def test_smoothing_length_extremes(tmp_path, h_over_dx):
     assert front_moved(rd)
 
 
+@pytest.mark.slow
 def test_hydrostatic_long_hold(tmp_path):
     """10 s at rest: the level and the bulk stay put; the surface layer is the known defect.
 
@@ -172,6 +180,7 @@ def test_hydrostatic_long_hold(tmp_path):
         assert abs(surface_elevation(x, st, s["dx"], h) - s["depth"]) < 0.25 * s["dx"]
 
 
+@pytest.mark.slow
 def test_tank_surface_row_holds_at_the_large_step(tmp_path):
     """The tank at rest at a step of 0.005 s (0.11 sqrt(l0/g), 2,000 steps for 10 s) with the
     surface particles' pressure gradient along their normal (surface_pressure_gradient
@@ -201,6 +210,7 @@ def test_tank_surface_row_holds_at_the_large_step(tmp_path):
         assert gaps.min() > 0.75 and gaps.max() < 1.25, (st["t"], gaps.min(), gaps.max())
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("gradient", ["full", "normal"])
 def test_tank_one_step_map_surface_modes(gradient):
     """Linear stability of the tank at rest (dx 0.04, 150 fluid particles, its defaults at a
@@ -246,6 +256,7 @@ SMALL_SILL = dict(flume_length=6.0, gate_x=1.0, reservoir_depth=0.3, sill_toe=2.
                   dx=0.02, t_end=1.0, output_interval=0.5)
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("pool_level, layers", [(0.02, 1), (0.04, 2)])
 def test_thin_pool_layer(tmp_path, pool_level, layers):
     """A pool one or two particles deep, settled, stays in place while the bore comes."""
