@@ -21,6 +21,7 @@ nav:
       - Martin & Moyce dam break: validation/martin_moyce.md
       - Hump channel (Ozmen-Cagatay 2014): validation/ozmen2014.md
       - Sill test: validation/sill.md
+      - Wall pressure (Lobovsky 2014): validation/lobovsky2014.md
   - Performance: performance.md
   - API reference: api.md
   - Changelog: changelog.md

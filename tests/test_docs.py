@@ -74,15 +74,25 @@ def test_docs_site_builds_without_warnings(tmp_path):
 # ---------------------------------------------------------------- the commands shown
 def shown_commands():
     """Every `isph ...` command of the README's, the getting-started page's and the
-    tutorial's bash blocks (after the install part of a `... && isph ...` line)."""
-    out = []
+    tutorial's bash blocks (after the install part of a `... && isph ...` line) and inline
+    code, each once."""
+    out, seen = [], set()
     for page in ("README.md", "docs/getting-started.md", "docs/tutorial.md"):
-        for block in re.findall(r"```bash\n(.*?)```", read(page), re.S):
+        text = read(page)
+        found = []
+        for block in re.findall(r"```bash\n(.*?)```", text, re.S):
             for line in block.strip().splitlines():
-                line = line.split("#")[0].strip()
-                part = line.split("&&")[-1].strip()
-                if part.startswith("isph "):
-                    out.append((page, part))
+                found.append(line.split("#")[0].strip().split("&&")[-1].strip())
+        prose = re.sub(r"```.*?```", "", text, flags=re.S)
+        prose = re.sub(r"<!-- results:start -->.*?<!-- results:end -->", "", prose, flags=re.S)
+        found += [c.strip() for c in re.findall(r"`(isph [^`]+)`", prose)]
+        for part in found:
+            # a command, not a usage line (isph run SCENE ...) or a fragment
+            key = part.replace("examples/column_against_wall.py", "column.py")
+            if part.startswith("isph ") and key not in seen and not re.search(
+                    r"[A-Z]{3,}|\[|\.\.\.", part) and len(part.split()) >= 2:
+                seen.add(key)
+                out.append((page, part))
     return out
 
 
@@ -93,6 +103,8 @@ def _run(cmd, tmp_path, timeout):
     if "--out" in args:
         i = args.index("--out")
         args[i + 1] = str(tmp_path / os.path.basename(args[i + 1]))
+    elif args[1] in ("run", "sweep", "validate"):
+        args += ["--out", str(tmp_path / "out")]
     env = dict(os.environ)
     return subprocess.run([sys.executable, "-m", "app.cli"] + args[1:], cwd=ROOT, env=env,
                           capture_output=True, text=True, timeout=timeout)
