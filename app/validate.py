@@ -91,15 +91,16 @@ QUALITY_REPEAT = {"quick": 3, "paper": 3, "convergence": 3}
 # the resolution study's spacings, coarse to fine (dx halves or nearly so); the measures whose
 # order is computed are the case's first (its experiment's), not the pressure field's
 CONVERGENCE_LEVELS = {
-    "hydrostatic": [{"dx": 0.04, "t_end": 2.0}, {"dx": 0.02, "t_end": 2.0},
-                    {"dx": 0.01, "t_end": 2.0}],
+    # (at dx 0.04 the tank has no interior rows for its pressure measure)
+    "hydrostatic": [{"dx": 0.02, "t_end": 2.0}, {"dx": 0.01, "t_end": 2.0},
+                    {"dx": 0.005, "t_end": 2.0}],
     "martin_moyce": [{"dx": 0.05715 / 10}, {"dx": 0.05715 / 20}, {"dx": 0.05715 / 40}],
     "ozmen2014": [{"dx": 0.02}, {"dx": 0.014}, {"dx": 0.01}],
     "sill": [{"dx": 0.1, "t_end": 40.0}, {"dx": 0.05, "t_end": 40.0},
              {"dx": 0.025, "t_end": 40.0}],
 }
 # one-thread seconds a run at each level (the longest first), from the quick and paper costs
-CONVERGENCE_COST_S = {"hydrostatic": [6, 22, 89], "martin_moyce": [4, 11, 65],
+CONVERGENCE_COST_S = {"hydrostatic": [22, 89, 400], "martin_moyce": [4, 11, 65],
                       "ozmen2014": [100, 175, 480], "sill": [400, 1200, 4600]}
 
 

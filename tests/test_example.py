@@ -30,6 +30,7 @@ def test_example_script_runs_and_plots_a_gauge(tmp_path):
     assert not (out / "INCOMPLETE").exists()
 
 
+@pytest.mark.slow
 def test_isph_runs_the_example_file(tmp_path):
     out = tmp_path / "run2"
     r = subprocess.run([sys.executable, "-m", "app.cli", "run", EXAMPLE, "--set", "dx=0.02",

@@ -247,6 +247,7 @@ def test_departed_particles_leave_the_lists_without_a_build(ti_debug):
     assert grid.ensure(st.x) is True and grid.builds == builds + 1
 
 
+@pytest.mark.slow
 def test_a_solver_takes_one_snode_tree(ti_debug):
     # Taichi allows 512 SNode trees a runtime, and writing a field closes the tree being
     # filled: written one by one at construction, a solver's constants took ~26 trees and the

@@ -91,7 +91,7 @@ def test_a_named_scheme_brings_its_step_and_an_override_still_wins():
 
 
 @pytest.mark.parametrize("name,scheme", [
-    pytest.param(n, k, marks=() if (n, k) == ("dambreak", "isph") else pytest.mark.slow)
+    pytest.param(n, k, marks=pytest.mark.slow)      # the smoke test steps the default one
     for n in ("hydrostatic", "dambreak", "ozmen2014", "sill", "lobovsky2014")
     for k in SCHEMES])
 def test_every_scheme_steps_every_scene(name, scheme):

@@ -7,7 +7,7 @@ from scenes import get_scene, scene_names
 
 COARSE = {"hydrostatic": {"dx": 0.04}, "dambreak": {"dx": 0.008},
           "ozmen2014": {"dx": 0.05}, "sill": {"dx": 0.1}, "lobovsky2014": {"dx": 0.03}}
-SLOW = {"ozmen2014", "sill"}          # their first steps compile the open end / settle: a minute
+SLOW = {"ozmen2014", "sill", "lobovsky2014"}          # their first steps compile the open end / settle: a minute
 
 
 @pytest.mark.parametrize("name", [pytest.param(n, marks=pytest.mark.slow) if n in SLOW else n

@@ -94,6 +94,7 @@ def test_largest_courant(tmp_path):
     assert front_moved(rd)
 
 
+@pytest.mark.slow
 def test_fixed_dt_above_limit_is_cut_and_said(tmp_path, capsys):
     sc, s, summary, rd = run(tmp_path, "dambreak", dt=0.01, **DAM)
     assert_stable(sc, s, summary, rd, DAM_DEPTH)

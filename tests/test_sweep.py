@@ -82,6 +82,7 @@ def test_same_settings_tolerates_settings_added_since():
     assert same_settings({**want, "gone": 1}, want, d)
 
 
+@pytest.mark.slow
 def test_sweep_table_and_resume(tmp_path):
     out = tmp_path / "sw"
     sets = dict(TINY)

@@ -31,6 +31,7 @@ def test_perturbation_moves_fluid_only():
     assert np.array_equal(b.x, c.x)             # the seed decides
 
 
+@pytest.mark.slow
 def test_validate_two_cases_and_reuse(tmp_path, capsys):
     from app.cli import main
     out = str(tmp_path / "val")
@@ -137,19 +138,20 @@ def test_convergence_table_from_level_results():
 
     def level(mean, sd):
         return {"measures": {key: {"mean": mean, "sd": sd, "n": 3}}}
-    result = {"cases": {"hydrostatic/dx=0.04": level(4.0, 0.1),
-                        "hydrostatic/dx=0.02": level(2.0, 0.1),
-                        "hydrostatic/dx=0.01": level(2.1, 0.1)}}
+    result = {"cases": {"hydrostatic/dx=0.02": level(4.0, 0.1),
+                        "hydrostatic/dx=0.01": level(2.0, 0.1),
+                        "hydrostatic/dx=0.005": level(2.1, 0.1)}}
     t = convergence_table(result, [case])["hydrostatic"]
     m = t["measures"][key]
-    assert t["dx"] == [0.04, 0.02, 0.01] and m["mean"] == [4.0, 2.0, 2.1]
+    assert t["dx"] == [0.02, 0.01, 0.005] and m["mean"] == [4.0, 2.0, 2.1]
     assert m["order"][0] == pytest.approx(1.0)
     assert m["finest_no_worse"] is True             # 0.1 above, within 2 se = 0.163
-    result["cases"]["hydrostatic/dx=0.01"] = level(2.5, 0.1)
+    result["cases"]["hydrostatic/dx=0.005"] = level(2.5, 0.1)
     assert convergence_table(result, [case])["hydrostatic"]["measures"][key][
         "finest_no_worse"] is False
 
 
+@pytest.mark.slow
 def test_convergence_study_runs_three_spacings_and_draws_the_figure(tmp_path):
     # the tank at its three spacings, one run each, for a few steps: the table, the orders
     # and the figure are written
@@ -159,7 +161,7 @@ def test_convergence_study_runs_three_spacings_and_draws_the_figure(tmp_path):
                  "1", "--set", "t_end=0.02", "--jobs", "2", "--out", out]) == 0
     r = json.load(open(os.path.join(out, "validation.json")))
     t = r["convergence"]["hydrostatic"]
-    assert t["dx"] == [0.04, 0.02, 0.01]
+    assert t["dx"] == [0.02, 0.01, 0.005]
     m = t["measures"]["pressure_rms_error"]
     assert all(v is not None for v in m["mean"]) and len(m["order"]) == 2
     assert os.path.getsize(os.path.join(out, "convergence_hydrostatic.png")) > 5000

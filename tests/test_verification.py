@@ -135,6 +135,7 @@ def test_runaway_speed_stops_run_and_keeps_last_good_state(tmp_path):
     assert os.path.exists(os.path.join(out, "last_good.npz"))
 
 
+@pytest.mark.slow
 def test_cli_blow_up_exit_code(tmp_path):
     from app.cli import main
     out = str(tmp_path / "run")
