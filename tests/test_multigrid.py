@@ -141,8 +141,9 @@ def test_cg_with_multigrid_matches_jacobi_in_fewer_iterations(ti_debug):
     for pre in ["jacobi", "multigrid"]:
         ps = sc.create_particles(s)
         # one PPE (the paper scheme's single solve): the iteration counts are one lane's
+        # (the three steps before it solved to 1e-6, so that both solvers reach the same PPE)
         sol = ISPHSolver(ps, SolverParams(h_over_dx=s["h_over_dx"], cg_preconditioner=pre,
-                                          density_error_correction="velocity"))
+                                          density_error_correction="velocity", cg_tol=1e-6))
         for _ in range(3):
             sol.step(DT)
         step_to_ppe(sol, DT)
