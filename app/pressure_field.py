@@ -14,36 +14,7 @@ import numpy as np
 
 from kernels.particles import FLUID
 from kernels.sph_kernel import w_numpy
-
-
-def _pairs_within(x, r):
-    """(i, j) index arrays of all pairs i != j with |x_i - x_j| < r (cell binning)."""
-    if len(x) == 0:
-        return np.zeros(0, int), np.zeros(0, int)
-    cell = np.floor((x - x.min(0)) / r).astype(np.int64)
-    ny = int(cell[:, 1].max()) + 3
-    key = (cell[:, 0] + 1) * ny + (cell[:, 1] + 1)
-    order = np.argsort(key, kind="stable")
-    skey = key[order]
-    I, J = [], []
-    for ox in (-1, 0, 1):
-        for oy in (-1, 0, 1):
-            k2 = key + ox * ny + oy
-            lo = np.searchsorted(skey, k2, "left")
-            hi = np.searchsorted(skey, k2, "right")
-            cnt = hi - lo
-            if cnt.sum() == 0:
-                continue
-            i = np.repeat(np.arange(len(x)), cnt)
-            starts = np.repeat(lo, cnt)
-            offs = np.arange(cnt.sum()) - np.repeat(np.cumsum(cnt) - cnt, cnt)
-            j = order[starts + offs]
-            I.append(i)
-            J.append(j)
-    i, j = np.concatenate(I), np.concatenate(J)
-    d2 = ((x[i] - x[j]) ** 2).sum(1)
-    m = (i != j) & (d2 < r * r)
-    return i[m], j[m]
+from scenes.geometry import pairs_within
 
 
 def field_quality(state: dict, dx: float, scale: float) -> dict:
@@ -56,7 +27,7 @@ def field_quality(state: dict, dx: float, scale: float) -> dict:
         return {"tension_share": 0.0, "local_noise": 0.0, "min_p": 0.0}
     # within 2 dx, the lattice points at exactly 2 dx included (a hair beyond, so that
     # rounding does not make a lattice neighbourhood lopsided)
-    i, j = _pairs_within(x, 2.0 * dx * (1.0 + 1e-6))
+    i, j = pairs_within(x, 2.0 * dx * (1.0 + 1e-6))
     n = np.bincount(i, minlength=len(p))
     s = np.bincount(i, weights=p[j], minlength=len(p))
     inner = ~fs & (n > 0)

@@ -15,6 +15,7 @@ import numpy as np
 
 from app.gauges import surface_elevations
 from app.pressure_field import probe_pressures, run_quality
+from app.wall_loads import load_summary, plot_wall_loads, wall_loads
 from app.report_context import ReportContext
 from app.output import CsvStream, read_csv, snapshot_arrays, write_json, write_npz, write_yaml
 from app.simulation import BlowUp, IterationInterval, Simulation, TimeInterval, WallInterval
@@ -388,7 +389,6 @@ class SceneRun:
             {"t": self.solver.t, **vals})
 
     def write_wall_loads(self, sim):
-        from app.wall_loads import wall_loads
         vals = wall_loads(self.segments, self.current_state(), self.s["dx"])
         self.stream("wall_loads", "wall_loads.csv", ["t"] + list(vals)).write(
             {"t": self.solver.t, **vals})
@@ -643,7 +643,6 @@ class SceneRun:
             summary["pressure_field"] = run_quality([load_snapshot(f) for f in snaps],
                                                     s["dx"], 1000.0 * 9.81 * H)
         if self.segments and os.path.exists(self.path("wall_loads.csv")):
-            from app.wall_loads import load_summary
             summary["wall_loads"] = load_summary(read_csv(self.path("wall_loads.csv")),
                                                  self.segments)
         if not error:
@@ -660,7 +659,6 @@ class SceneRun:
                               + (" (last good state)" if error else ""), outlines=ps.outlines,
                               vrange=scene.pressure_colour_range(s))
                 if os.path.exists(self.path("wall_loads.csv")) and self.segments:
-                    from app.wall_loads import plot_wall_loads
                     plot_wall_loads(read_csv(self.path("wall_loads.csv")), self.segments,
                                     self.path("wall_loads.png"),
                                     title=f"{scene.name}: wall loads (dx = {s['dx']:g} m)")

@@ -37,7 +37,6 @@ def segment_walls(segment, x: np.ndarray, kind: np.ndarray, dx: float) -> np.nda
     along = rel @ t
     across = np.abs(rel[:, 0] * t[1] - rel[:, 1] * t[0])
     keep = (across < dx) & (along > -0.5 * dx + 1e-12) & (along < L + 0.5 * dx - 1e-12)
-    # one particle a spacing: where two lie at the same place along (a corner), the nearer
     return w[keep]
 
 

@@ -162,6 +162,12 @@ def _S(kind, default, help, unit="", group="", solver=False, **kw):
 # step settings it was measured at (the defaults of those settings under it; a --set of
 # them still wins).  Why each choice of `isph`: docs/method.md, "Where the code departs
 # from the paper", and docs/notes/.
+_ISPH_PARAMS = {"density_error_correction": "position", "free_surface_pressure": "extrapolated",
+                "surface_pressure_gradient": "normal", "wall_hydrostatic_flux": True,
+                "fluid_contact": 0.5}
+# the paper's free-surface treatment: p = 0 on the surface particles, their full gradient
+_PAPER_SURFACE = {"free_surface_pressure": "zero", "surface_pressure_gradient": "full"}
+
 SCHEMES = {
     "isph": {
         "doc": "the default: the projection with the density error corrected through the "
@@ -169,9 +175,7 @@ SCHEMES = {
                "surface particles), the surface particles' pressure gradient along their "
                "normal, the wall strips' hydrostatic flux, contact guards at walls and "
                "between closing surface pairs; Courant 0.4",
-        "params": {"density_error_correction": "position", "free_surface_pressure": "extrapolated",
-                   "surface_pressure_gradient": "normal", "wall_hydrostatic_flux": True,
-                   "fluid_contact": 0.5},
+        "params": dict(_ISPH_PARAMS),
         "steps": {},
     },
     "still_pool": {
@@ -180,9 +184,7 @@ SCHEMES = {
                "still water on a slope (the sill's pool), whose edge particles accelerate to "
                "0.15-0.26 m/s within 0.5 s under isph at 4 ms or 2 ms, and at 4 ms under "
                "this treatment (docs/notes/2026-12-22_one_scheme.md)",
-        "params": {"density_error_correction": "position", "free_surface_pressure": "zero",
-                   "surface_pressure_gradient": "full", "wall_hydrostatic_flux": True,
-                   "fluid_contact": 0.5},
+        "params": {**_ISPH_PARAMS, **_PAPER_SURFACE},
         "steps": {"dt_max": 0.002, "surface_coef": 0.0},
     },
     "paper": {
@@ -190,9 +192,8 @@ SCHEMES = {
                "error in its source (corrected through the velocity), p = 0 on the "
                "free-surface particles, the full pressure gradient, no fluid contact; "
                "Courant 0.1, at most 2 ms a step",
-        "params": {"density_error_correction": "velocity", "free_surface_pressure": "zero",
-                   "surface_pressure_gradient": "full", "wall_hydrostatic_flux": False,
-                   "fluid_contact": 0.0},
+        "params": {"density_error_correction": "velocity", **_PAPER_SURFACE,
+                   "wall_hydrostatic_flux": False, "fluid_contact": 0.0},
         "steps": {"courant": 0.1, "dt_max": 0.002, "surface_coef": 0.02, "error_cg_tol": 0.0},
     },
 }

@@ -18,6 +18,7 @@ import yaml
 
 from kernels.settings import (SHARED_DEFAULTS, SHARED_SETTINGS, SettingError, Spec,  # noqa: F401
                               scheme_step_defaults)
+from scenes.geometry import pairs_within
 
 # the shared settings a scene's own defaults may set: its resolution, physics and outputs,
 # and a named scheme (a documented bundle, tested on every scene); never a scheme's
@@ -34,32 +35,17 @@ class SceneError(SettingError):
 
 def points_within(a: np.ndarray, b: np.ndarray, r: float, same: bool = False) -> np.ndarray:
     """For each point of a, whether a point of b lies nearer than r (with `same`, a and b
-    are one set and a point does not count itself).  A cell hash of cell size r: plain
-    numpy, O(n) for points about r apart."""
+    are one set and a point does not count itself): scenes.geometry.pairs_within over both."""
     a, b = np.asarray(a, float).reshape(-1, 2), np.asarray(b, float).reshape(-1, 2)
     hit = np.zeros(len(a), bool)
     if len(a) == 0 or len(b) == 0:
         return hit
-    lo = np.minimum(a.min(0), b.min(0)) - 2 * r
-    cb = np.floor((b - lo) / r).astype(np.int64)
-    ca = np.floor((a - lo) / r).astype(np.int64)
-    ny = int(max(cb[:, 1].max(), ca[:, 1].max())) + 3
-    kb = cb[:, 0] * ny + cb[:, 1]
-    order = np.argsort(kb, kind="stable")
-    ks = kb[order]
-    for ox in (-1, 0, 1):
-        for oy in (-1, 0, 1):
-            ka = (ca[:, 0] + ox) * ny + (ca[:, 1] + oy)
-            first = np.searchsorted(ks, ka, "left")
-            count = np.searchsorted(ks, ka, "right") - first
-            for k in range(int(count.max()) if len(count) else 0):
-                m = count > k
-                j = order[first[m] + k]
-                d2 = ((a[m] - b[j]) ** 2).sum(1)
-                close = d2 < r * r
-                if same:
-                    close &= np.flatnonzero(m) != j
-                hit[np.flatnonzero(m)[close]] = True
+    if same:
+        i, _ = pairs_within(a, r)
+    else:
+        i, j = pairs_within(np.vstack([a, b]), r)
+        i = i[(i < len(a)) & (j >= len(a))]
+    hit[i] = True
     return hit
 
 

@@ -99,6 +99,36 @@ def nearest(a: np.ndarray, b: np.ndarray, chunk: int = 4096) -> np.ndarray:
     return idx
 
 
+def pairs_within(x, r):
+    """(i, j) index arrays of all pairs i != j with |x_i - x_j| < r (cell binning)."""
+    if len(x) == 0:
+        return np.zeros(0, int), np.zeros(0, int)
+    cell = np.floor((x - x.min(0)) / r).astype(np.int64)
+    ny = int(cell[:, 1].max()) + 3
+    key = (cell[:, 0] + 1) * ny + (cell[:, 1] + 1)
+    order = np.argsort(key, kind="stable")
+    skey = key[order]
+    I, J = [], []
+    for ox in (-1, 0, 1):
+        for oy in (-1, 0, 1):
+            k2 = key + ox * ny + oy
+            lo = np.searchsorted(skey, k2, "left")
+            hi = np.searchsorted(skey, k2, "right")
+            cnt = hi - lo
+            if cnt.sum() == 0:
+                continue
+            i = np.repeat(np.arange(len(x)), cnt)
+            starts = np.repeat(lo, cnt)
+            offs = np.arange(cnt.sum()) - np.repeat(np.cumsum(cnt) - cnt, cnt)
+            j = order[starts + offs]
+            I.append(i)
+            J.append(j)
+    i, j = np.concatenate(I), np.concatenate(J)
+    d2 = ((x[i] - x[j]) ** 2).sum(1)
+    m = (i != j) & (d2 < r * r)
+    return i[m], j[m]
+
+
 def remove_close(points: np.ndarray, others: np.ndarray, min_dist: float) -> np.ndarray:
     """Drop the points of `points` closer than min_dist to any point of `others`."""
     if len(points) == 0 or len(others) == 0:

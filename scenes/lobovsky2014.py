@@ -19,7 +19,7 @@ import os
 
 import numpy as np
 
-from scenes.base import read_csv_data
+from scenes.base import read_csv_data, read_csv_table
 from scenes.dambreak import DamBreak
 
 G = 9.81
@@ -91,7 +91,6 @@ class Lobovsky2014(DamBreak):
         path = os.path.join(run.dir, "pressures.csv")
         if not os.path.exists(path):
             return out
-        from scenes.base import read_csv_table
         d = read_csv_table(path)
         H = s["column_height"]
         T = np.asarray(d["t"], float) * np.sqrt(G / H)
