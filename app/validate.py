@@ -82,7 +82,11 @@ CASES = [
          [Measure("G4_rms_depth_error_m", "G4 depth, RMS error", "m",
                   "measured depths (scenes/data/sill_test_gauges_G4_G20.csv)"),
           Measure("G20_rms_depth_error_m", "G20 depth, RMS error", "m",
-                  "measured depths (scenes/data/sill_test_gauges_G4_G20.csv)")] + PRESSURE_MEASURES,
+                  "measured depths (scenes/data/sill_test_gauges_G4_G20.csv)"),
+          Measure("G10_rms_depth_error_m", "G10 depth (the sill's toe), RMS error", "m",
+                  "measured depths (scenes/data/sill_test_gauges_G10_G13.csv)"),
+          Measure("G13_rms_depth_error_m", "G13 depth (the sill's crest), RMS error", "m",
+                  "measured depths (scenes/data/sill_test_gauges_G10_G13.csv)")] + PRESSURE_MEASURES,
          cost_s={"quick": 300, "paper": 4600}),
 ]
 

@@ -1,6 +1,6 @@
 """Dam break over a symmetric triangular bottom sill in a flume closed at both ends, with a pool
 of water at rest downstream of the sill (the "sill test": scenes/data/sill_test_geometry.csv,
-measured depths at G4 and G20 in scenes/data/sill_test_gauges_G4_G20.csv).  It is the closest
+measured depths at G4, G10, G13 and G20 in scenes/data/sill_test_gauges_*.csv).  It is the closest
 case with public measurements to the source paper's closed-end, wet-bed Case B (method.md).
 
 Geometry (x from the upstream end wall, y up, the bed at y = 0 outside the sill): one boundary
@@ -44,7 +44,7 @@ Gauges: named G<n>, n = round(x - gate_x) (metres downstream of the gate, as the
 gauges.csv holds the free-surface elevation above y = 0 (app/gauges.py); metrics and the report
 convert it to water depth (elevation minus the bed), the quantity measured.
 
-Metrics (per gauge with data, G4 and G20): RMS difference of depth over the measured record up
+Metrics (per gauge with data: G4, G10 at the sill's toe, G13 on its crest, G20): RMS difference of depth over the measured record up
 to the time the run reached (the run's depth interpolated at the data times, the data sorted by
 t); the arrival time of the front (first time the depth exceeds its initial value by
 `arrival_threshold`, in the run and in the data); the relative error of eq. 22,
@@ -66,21 +66,24 @@ from scenes.geometry import (assemble, bed_profile, fluid_block, remove_close,
 
 G = 9.81
 RHO0 = 1000.0
-DATA_FILE = "sill_test_gauges_G4_G20.csv"
+# the measured depths: G4 and G20 (upstream reach, downstream pool), G10 and G13 (the sill's
+# upstream toe and its crest), one digitization's two files (their headers give the source)
+DATA_FILES = ("sill_test_gauges_G4_G20.csv", "sill_test_gauges_G10_G13.csv")
 PRESSURE_TIMES = (3.0, 6.0, 10.0, 20.0)   # snapshots shown in the report, if reached
 REST_WINDOW = 0.5                         # s: the pool's rest is measured over this start
 
 
 def measured_depths():
-    """{gauge name: (x, t, h)} of the measured depths, sorted by t (stable)."""
-    d = read_csv_data(DATA_FILE)
+    """{gauge name: (x, t, h)} of the measured depths, sorted by t (stable), x increasing."""
     out = {}
-    for g in dict.fromkeys(d["gauge"]):
-        m = d["gauge"] == g
-        t, h = d["t_s"][m], d["h_m"][m]
-        order = np.argsort(t, kind="stable")
-        out[str(g)] = (float(d["x_from_upstream_wall_m"][m][0]), t[order], h[order])
-    return out
+    for f in DATA_FILES:
+        d = read_csv_data(f)
+        for g in dict.fromkeys(d["gauge"]):
+            m = d["gauge"] == g
+            t, h = d["t_s"][m], d["h_m"][m]
+            order = np.argsort(t, kind="stable")
+            out[str(g)] = (float(d["x_from_upstream_wall_m"][m][0]), t[order], h[order])
+    return dict(sorted(out.items(), key=lambda kv: kv[1][0]))
 
 
 def point_segment_distance(p, a, b):
@@ -116,7 +119,7 @@ class Sill(Scene):
     name = "sill"
     defaults_file = os.path.join(os.path.dirname(__file__), "sill.yaml")
     description = ("dam break over a triangular sill in a flume closed at both ends, pool at "
-                   "rest behind the sill (measured depths at G4, G20)")
+                   "rest behind the sill (measured depths at G4, G10, G13, G20)")
     settings = {
         "flume_length": Spec("float", "flume length, end wall to end wall [m]", min=0.0,
                              max=1000.0, exclusive_min=True),
@@ -533,8 +536,8 @@ class Sill(Scene):
                  f" of {s['t_end']:g} s.")
         L.append("")
         L.append("Depth = free-surface elevation (app/gauges.py) minus the bed. Measured depths:"
-                 " scenes/data/sill_test_gauges_G4_G20.csv (third-party digitization of a "
-                 "published figure). Arrival: first time the depth exceeds its initial value by "
+                 " scenes/data/sill_test_gauges_G4_G20.csv and sill_test_gauges_G10_G13.csv "
+                 "(third-party digitization of a published figure). Arrival: first time the depth exceeds its initial value by "
                  f"{s['arrival_threshold']:g} m. Peak error: eq. 22, |X_sim - X_exp| / X_exp x "
                  "100, the run's depth taken at the time of the measured peak.")
         L.append("")

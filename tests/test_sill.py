@@ -258,3 +258,27 @@ def test_report(scene, run):
     files = scene.report(s, rd, ReportContext(out))
     assert files[0] == "report.md" and "gauges_depth.png" in files
     assert all(os.path.exists(os.path.join(out, f)) for f in files)
+
+
+# ------------------------------------------------------------------ the flume's bed friction
+@pytest.mark.parametrize("dx", [0.05, 0.025])
+def test_bed_friction_is_the_flumes_manning(ti_debug, scene, dx):
+    """The sill's wall shear (its YAML's physics) on a plug stream over the bed, the way the
+    water moves in this model without a turbulence closure (the first particle at about the
+    depth mean): its shear read as Manning's n = u* h^(1/6) / (U sqrt(g)) at the flume's
+    depths 0.15-0.5 m and speeds 1-2 m/s lies within 25 % of the n = 0.0125 s m^-1/3 that
+    the data's source gives the flume.  The rough law with Strickler's ks for that n
+    (1.1 mm) gives a plug 1.3-1.6 times that n (docs/validation/sill.md)."""
+    from test_solver import _stream_over_bed
+    s = scene.resolve({})
+    n_flume, g = 0.0125, 9.81
+    for U in (1.0, 2.0):
+        kw = dict(nu=s["nu"], wall_shear=s["wall_shear"], wall_roughness=s["wall_roughness"])
+        tau, _, _ = _stream_over_bed(ti_debug, kw, U=U, dx=dx)
+        us = np.sqrt(tau / 1000.0)
+        for h in (0.15, 0.3, 0.5):
+            n = us * h ** (1 / 6) / (U * np.sqrt(g))
+            assert 0.75 * n_flume < n < 1.25 * n_flume, (dx, U, h, n)   # 0.0097-0.0137
+        rough, _, _ = _stream_over_bed(ti_debug, dict(kw, wall_roughness=0.0011), U=U, dx=dx)
+        n_rough = np.sqrt(rough / 1000.0) * 0.3 ** (1 / 6) / (U * np.sqrt(g))
+        assert n_rough > 1.2 * n_flume, (dx, U, n_rough)
