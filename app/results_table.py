@@ -26,8 +26,11 @@ def _num(v, unit):
 
 def results_table(r: dict, source: str) -> str:
     """Markdown: one row per case and measure, mean +- sd over the runs, the paper's value."""
+    # a case run again after a change to it carries its own revision and start
+    again = "".join(f"; `{n}` again at revision {c['git_revision']}, {c['started']}"
+                    for n, c in r["cases"].items() if "git_revision" in c)
     L = [f"`isph validate --quality {r['quality']}` ({r['repeat']} runs a case, at git "
-         f"revision {r['git_revision']}, {r['started']}; summary: `{source}`):", "",
+         f"revision {r['git_revision']}, {r['started']}{again}; summary: `{source}`):", "",
          "| case | measure | unit | mean +- sd | the paper's | runs |", "|---|---|---|---|---|---|"]
     for name, c in r["cases"].items():
         done = sum(1 for x in c["runs"] if x["status"] == "finished")
