@@ -64,8 +64,11 @@ def test_docs_site_builds_without_warnings(tmp_path):
             os.path.join(os.path.dirname(sys.executable), "mkdocs")):
         pytest.skip("mkdocs not installed (pip install -e '.[docs]')")
     exe = shutil.which("mkdocs") or os.path.join(os.path.dirname(sys.executable), "mkdocs")
+    # (Material's banner about MkDocs 2 says WARNING on every build; it is not the site's,
+    # and .ci/run silences it the same way)
+    env = dict(os.environ, NO_MKDOCS_2_WARNING="1")
     r = subprocess.run([exe, "build", "--strict", "--site-dir", str(tmp_path / "site")],
-                       cwd=ROOT, capture_output=True, text=True)
+                       cwd=ROOT, capture_output=True, text=True, env=env)
     assert r.returncode == 0, r.stderr[-3000:]
     assert "WARNING" not in r.stderr
     assert (tmp_path / "site" / "settings" / "index.html").exists()
