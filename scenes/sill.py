@@ -1,7 +1,8 @@
 """Dam break over a symmetric triangular bottom sill in a flume closed at both ends, with a pool
 of water at rest downstream of the sill (the "sill test": scenes/data/sill_test_geometry.csv,
-measured depths at G4, G10, G13 and G20 in scenes/data/sill_test_gauges_*.csv).  It is the closest
-case with public measurements to the source paper's closed-end, wet-bed Case B (method.md).
+measured depths at G4, G10, G13 and G20 in scenes/data/sill_test_gauges_*.csv).  It is the
+closest case with public measurements to the source paper's closed-end, wet-bed Case B
+(method.md).
 
 Geometry (x from the upstream end wall, y up, the bed at y = 0 outside the sill): one boundary
 polyline from the top of the upstream end wall (0, wall_height) down to the bed, along the bed,
@@ -44,10 +45,11 @@ Gauges: named G<n>, n = round(x - gate_x) (metres downstream of the gate, as the
 gauges.csv holds the free-surface elevation above y = 0 (app/gauges.py); metrics and the report
 convert it to water depth (elevation minus the bed), the quantity measured.
 
-Metrics (per gauge with data: G4, G10 at the sill's toe, G13 on its crest, G20): RMS difference of depth over the measured record up
-to the time the run reached (the run's depth interpolated at the data times, the data sorted by
-t); the arrival time of the front (first time the depth exceeds its initial value by
-`arrival_threshold`, in the run and in the data); the relative error of eq. 22,
+Metrics (per gauge with data: G4, G10 at the sill's toe, G13 on its crest, G20): RMS
+difference of depth over the measured record up to the time the run reached (the run's depth
+interpolated at the data times, the data sorted by t); the arrival time of the front (first
+time the depth exceeds its initial value by `arrival_threshold`, in the run and in the data);
+the relative error of eq. 22,
 |X_sim - X_exp| / X_exp x 100, at the measured peaks: the record's maximum and, for a gauge in
 the downstream pool, the transmitted bore (the largest depth within 2 s of its arrival) and the
 bore reflected from the downstream end wall (the largest depth 2 to 6 s after the arrival;
@@ -537,9 +539,10 @@ class Sill(Scene):
         L.append("")
         L.append("Depth = free-surface elevation (app/gauges.py) minus the bed. Measured depths:"
                  " scenes/data/sill_test_gauges_G4_G20.csv and sill_test_gauges_G10_G13.csv "
-                 "(third-party digitization of a published figure). Arrival: first time the depth exceeds its initial value by "
-                 f"{s['arrival_threshold']:g} m. Peak error: eq. 22, |X_sim - X_exp| / X_exp x "
-                 "100, the run's depth taken at the time of the measured peak.")
+                 "(third-party digitization of a published figure). Arrival: first time the "
+                 f"depth exceeds its initial value by {s['arrival_threshold']:g} m. Peak error: "
+                 "eq. 22, |X_sim - X_exp| / X_exp x 100, the run's depth taken at the time of "
+                 "the measured peak.")
         L.append("")
         L.append("## Metrics")
         L.append("")
