@@ -272,8 +272,8 @@ def test_bed_friction_is_the_flumes_manning(ti_debug, scene, dx):
     from test_solver import _stream_over_bed
     s = scene.resolve({})
     n_flume, g = 0.0125, 9.81
+    kw = dict(nu=s["nu"], wall_shear=s["wall_shear"], wall_roughness=s["wall_roughness"])
     for U in (1.0, 2.0):
-        kw = dict(nu=s["nu"], wall_shear=s["wall_shear"], wall_roughness=s["wall_roughness"])
         tau, _, _ = _stream_over_bed(ti_debug, kw, U=U, dx=dx)
         us = np.sqrt(tau / 1000.0)
         for h in (0.15, 0.3, 0.5):
