@@ -1,9 +1,13 @@
-"""Dam break on a dry flat bed in a closed tank (Martin & Moyce 1952, Table 2).
+"""Dam break on a dry flat bed in a closed tank (Martin & Moyce 1952, Tables 2 and 6).
 
 The front Z is the x of the third-farthest fluid particle within `front_bed_band` dx of the
 bed (one stray particle does not make a front), plus dx/2 (the edge of its volume, so that
 Z = a at t = 0); it is compared with Martin & Moyce's Table 2,
 Z/a against T = t sqrt(2g/a), up to T = 3 (scenes/data/martin_moyce_1952_table2_table6.csv).
+The residual column at the left wall, eta (the highest fluid particle within 2 dx of the
+wall, plus dx/2), is compared with their Table 6, eta / eta_0 against tau = t sqrt(g/a)
+(eta_0 the column's initial height, 2a in their experiment), at the table's times the run
+covers.
 """
 import os
 
@@ -32,6 +36,24 @@ def front_errors(t, z, a, t_max=3.0):
     T_sim = np.asarray(t) * np.sqrt(2 * G / a)
     Z_sim = np.interp(T_exp, T_sim, np.asarray(z) / a)
     return T_exp, Z_exp, Z_sim, (Z_sim - Z_exp) / Z_exp
+
+
+def martin_moyce_height():
+    """(tau, eta/eta_0) of Martin & Moyce's Table 6 (n^2 = 2): the residual column at the wall."""
+    d = read_csv_data("martin_moyce_1952_table2_table6.csv")
+    m = d["series"] == "height"
+    return d["time_nondim"][m].astype(float), d["value_nondim"][m].astype(float)
+
+
+def height_errors(t, eta, a, eta0):
+    """Relative differences (sim - exp)/exp of eta/eta_0 at Table 6's tau = t sqrt(g/a) that
+    the run covers, the simulated height interpolated linearly in time."""
+    tau_exp, h_exp = martin_moyce_height()
+    tau_sim = np.asarray(t) * np.sqrt(G / a)
+    keep = tau_exp <= tau_sim[-1]
+    tau_exp, h_exp = tau_exp[keep], h_exp[keep]
+    h_sim = np.interp(tau_exp, tau_sim, np.asarray(eta) / eta0)
+    return tau_exp, h_exp, h_sim, (h_sim - h_exp) / h_exp
 
 
 class DamBreak(Scene):
@@ -99,14 +121,22 @@ class DamBreak(Scene):
     def metrics(self, s, run):
         a = s["column_width"]
         pr = run.probes
-        if pr is None or len(pr["t"]) < 2:
+        # Martin & Moyce's Tables 2 and 6 are of a column twice as high as it is wide
+        # (n^2 = 2): another column (lobovsky2014's is half as high) has no record here
+        if pr is None or len(pr["t"]) < 2 or abs(s["column_height"] / a - 2.0) > 1e-6:
             return {}
         T_exp, Z_exp, Z_sim, err = front_errors(pr["t"], pr["front"], a)
         T_end = pr["t"][-1] * np.sqrt(2 * G / a)
         ok = T_exp <= T_end
+        tau, h_exp, h_sim, herr = height_errors(pr["t"], pr["column_height"], a,
+                                                s["column_height"])
         return {
             "front_T": T_exp[ok].tolist(), "front_Z_exp": Z_exp[ok].tolist(),
             "front_Z_sim": Z_sim[ok].tolist(), "front_rel_error": err[ok].tolist(),
             "front_mean_rel_error": float(np.mean(np.abs(err[ok]))) if ok.any() else None,
             "front_mean_signed_error": float(np.mean(err[ok])) if ok.any() else None,
+            "height_tau": tau.tolist(), "height_exp": h_exp.tolist(),
+            "height_sim": h_sim.tolist(), "height_rel_error": herr.tolist(),
+            "height_mean_rel_error": float(np.mean(np.abs(herr))) if len(herr) else None,
+            "height_mean_signed_error": float(np.mean(herr)) if len(herr) else None,
         }

@@ -69,6 +69,47 @@ def test_dambreak_front_against_martin_moyce(dambreak_run):
     assert m["front_mean_rel_error"] <= 0.12
 
 
+def test_dambreak_residual_column_against_martin_moyce(dambreak_run):
+    # the residual column at the left wall, eta/eta_0 against Martin & Moyce's Table 6 at
+    # dx = a/20: its 10 points with tau = t sqrt(g/a) <= 2.23 (t_end 0.17 s); measured at
+    # a/10, a/20, a/40 (t_end 0.2 s, 11 points): mean |difference| 2.3, 1.7, 1.6 %, the
+    # largest 5 %
+    m = dambreak_run[3]["metrics"]
+    err = np.array(m["height_rel_error"])
+    assert len(err) == 10
+    assert np.all(np.abs(err) <= 0.08), err
+    assert m["height_mean_rel_error"] <= 0.04
+
+
+def test_height_errors_against_table_6():
+    from scenes.dambreak import height_errors, martin_moyce_height
+    a, eta0 = 0.05715, 0.1143
+    tau, h = martin_moyce_height()
+    assert len(tau) == 17 and np.all(np.diff(tau) > 0) and np.all(np.diff(h) < 0)
+    t = tau / np.sqrt(9.81 / a)
+    # the table itself: no difference; 10 % higher everywhere: +10 % at every point
+    for scale, expect in ((1.0, 0.0), (1.1, 0.1)):
+        tau_e, _, h_sim, err = height_errors(t, scale * h * eta0, a, eta0)
+        np.testing.assert_allclose(err, expect, atol=1e-12)
+        assert len(err) == 17
+    # only the table's times that the run covers
+    tau_e, _, _, err = height_errors(t[:5], h[:5] * eta0, a, eta0)
+    assert len(err) == 5 and tau_e[-1] == tau[4]
+
+
+def test_martin_moyce_measures_only_for_their_column():
+    # Tables 2 and 6 are of a column twice as high as wide: a column half as high (the
+    # lobovsky2014 scene's) gets no comparison with them
+    from types import SimpleNamespace
+    sc = get_scene("dambreak")
+    t = np.linspace(0.0, 0.2, 101)
+    probes = {"t": t, "front": 0.05715 * (1.0 + 18.5 * t), "column_height": 0.1143 * (1 - 2 * t)}
+    run = SimpleNamespace(probes=probes)
+    m = sc.metrics(sc.resolve({}), run)
+    assert m["front_mean_rel_error"] > 0 and m["height_mean_rel_error"] > 0
+    assert sc.metrics(sc.resolve({"column_height": 0.05}), run) == {}
+
+
 def test_dambreak_output_contract(dambreak_run):
     sc, s, out, summary = dambreak_run
     for f in ("config.yaml", "log.csv", "summary.json", "final.png", "gauges.csv"):
