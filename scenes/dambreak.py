@@ -20,40 +20,44 @@ from scenes.geometry import assemble, fluid_block, wall_with_dummies
 G = 9.81
 
 
-def martin_moyce_front():
-    """(T, Z/a) of Martin & Moyce's Table 2 (n^2 = 2)."""
+def _martin_moyce(series):
+    """(time, value) of one series of scenes/data/martin_moyce_1952_table2_table6.csv."""
     d = read_csv_data("martin_moyce_1952_table2_table6.csv")
-    m = d["series"] == "front"
+    m = d["series"] == series
     return d["time_nondim"][m].astype(float), d["value_nondim"][m].astype(float)
 
 
-def front_errors(t, z, a, t_max=3.0):
-    """Relative differences (sim - exp)/exp of Z/a at the data's T <= t_max, the simulated
-    front interpolated linearly in time."""
-    T_exp, Z_exp = martin_moyce_front()
-    keep = T_exp <= t_max
-    T_exp, Z_exp = T_exp[keep], Z_exp[keep]
-    T_sim = np.asarray(t) * np.sqrt(2 * G / a)
-    Z_sim = np.interp(T_exp, T_sim, np.asarray(z) / a)
-    return T_exp, Z_exp, Z_sim, (Z_sim - Z_exp) / Z_exp
+def martin_moyce_front():
+    """(T, Z/a) of Martin & Moyce's Table 2 (n^2 = 2)."""
+    return _martin_moyce("front")
 
 
 def martin_moyce_height():
     """(tau, eta/eta_0) of Martin & Moyce's Table 6 (n^2 = 2): the residual column at the wall."""
-    d = read_csv_data("martin_moyce_1952_table2_table6.csv")
-    m = d["series"] == "height"
-    return d["time_nondim"][m].astype(float), d["value_nondim"][m].astype(float)
+    return _martin_moyce("height")
+
+
+def _relative_errors(T_exp, v_exp, T_sim, v_sim, T_max):
+    """The table's points with T <= T_max that the run covers, the simulated value
+    interpolated linearly in time: (T, exp, sim, (sim - exp)/exp)."""
+    keep = T_exp <= min(T_max, T_sim[-1])
+    T_exp, v_exp = T_exp[keep], v_exp[keep]
+    v = np.interp(T_exp, T_sim, v_sim)
+    return T_exp, v_exp, v, (v - v_exp) / v_exp
+
+
+def front_errors(t, z, a, t_max=3.0):
+    """Relative differences (sim - exp)/exp of Z/a at Table 2's T = t sqrt(2g/a) <= t_max
+    that the run covers."""
+    return _relative_errors(*martin_moyce_front(), np.asarray(t) * np.sqrt(2 * G / a),
+                            np.asarray(z) / a, t_max)
 
 
 def height_errors(t, eta, a, eta0):
     """Relative differences (sim - exp)/exp of eta/eta_0 at Table 6's tau = t sqrt(g/a) that
-    the run covers, the simulated height interpolated linearly in time."""
-    tau_exp, h_exp = martin_moyce_height()
-    tau_sim = np.asarray(t) * np.sqrt(G / a)
-    keep = tau_exp <= tau_sim[-1]
-    tau_exp, h_exp = tau_exp[keep], h_exp[keep]
-    h_sim = np.interp(tau_exp, tau_sim, np.asarray(eta) / eta0)
-    return tau_exp, h_exp, h_sim, (h_sim - h_exp) / h_exp
+    the run covers."""
+    return _relative_errors(*martin_moyce_height(), np.asarray(t) * np.sqrt(G / a),
+                            np.asarray(eta) / eta0, np.inf)
 
 
 class DamBreak(Scene):
@@ -125,16 +129,14 @@ class DamBreak(Scene):
         # (n^2 = 2): another column (lobovsky2014's is half as high) has no record here
         if pr is None or len(pr["t"]) < 2 or abs(s["column_height"] / a - 2.0) > 1e-6:
             return {}
-        T_exp, Z_exp, Z_sim, err = front_errors(pr["t"], pr["front"], a)
-        T_end = pr["t"][-1] * np.sqrt(2 * G / a)
-        ok = T_exp <= T_end
+        T, Z_exp, Z_sim, err = front_errors(pr["t"], pr["front"], a)
         tau, h_exp, h_sim, herr = height_errors(pr["t"], pr["column_height"], a,
                                                 s["column_height"])
         return {
-            "front_T": T_exp[ok].tolist(), "front_Z_exp": Z_exp[ok].tolist(),
-            "front_Z_sim": Z_sim[ok].tolist(), "front_rel_error": err[ok].tolist(),
-            "front_mean_rel_error": float(np.mean(np.abs(err[ok]))) if ok.any() else None,
-            "front_mean_signed_error": float(np.mean(err[ok])) if ok.any() else None,
+            "front_T": T.tolist(), "front_Z_exp": Z_exp.tolist(),
+            "front_Z_sim": Z_sim.tolist(), "front_rel_error": err.tolist(),
+            "front_mean_rel_error": float(np.mean(np.abs(err))) if len(err) else None,
+            "front_mean_signed_error": float(np.mean(err)) if len(err) else None,
             "height_tau": tau.tolist(), "height_exp": h_exp.tolist(),
             "height_sim": h_sim.tolist(), "height_rel_error": herr.tolist(),
             "height_mean_rel_error": float(np.mean(np.abs(herr))) if len(herr) else None,
