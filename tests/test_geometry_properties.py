@@ -9,7 +9,7 @@ from kernels.sph_kernel import w_numpy
 from scenes import get_scene
 from scenes.base import SettingError
 
-PROFILE = settings(max_examples=20, deadline=None,
+PROFILE = settings(max_examples=20, deadline=None, derandomize=True,
                    suppress_health_check=[HealthCheck.too_slow, HealthCheck.filter_too_much])
 
 
