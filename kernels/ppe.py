@@ -171,6 +171,22 @@ class PressurePoisson:
         return (m * m / self.rho0[None]) * 8.0 / (rs * rs) * \
             (-r * dwdr_cubic(r, self.h[None])) / (r * r + self.eta2[None])
 
+    @ti.func
+    def dry_dummy_value(self, d):
+        """The pressure of a dummy of a dry wall (no unknown): its wall's level, extended by
+        the hydrostatic increment as a wet wall's dummies are, p_known(w) + c_d, where the wall
+        has a level (the hydrostatic extension of the surface fluid that touches it,
+        kernels/free_surface.py: Adami, Hu & Adams 2012, eq. 27, which gives every wall and
+        dummy particle that extension); 0 where it has none.  A copy of the level instead
+        left a dry wall's dummies rho0 g dx to 2 rho0 g dx low: under a film one particle deep
+        (the sill's pool on its face) the film's gradient was 54-82 % of rho0 g and the film
+        kept 0.11-0.13 m/s into the face (docs/notes/2026-12-24c_wall_rows_and_the_pool.md)."""
+        w = self.wall_of[d]
+        v = 0.0
+        if self.p_known[w] > 0.0:
+            v = self.p_known[w] + self.c_dummy[d]
+        return v
+
     @ti.kernel
     def book_wall_gravity(self, dt: ti.f64):
         """wall_gravity_flux: the summation density books each fluid-wall (and fluid-dummy)
@@ -284,7 +300,7 @@ class PressurePoisson:
                                     col = w
                                     rhs += a * self.c_dummy[j]
                                 elif dirichlet == 1:
-                                    rhs += a * self.p_known[w]    # a dry wall's level
+                                    rhs += a * self.dry_dummy_value(j)    # a dry wall's level
                         else:
                             diag += a
                             if self.unknown[j] == 1:
@@ -400,7 +416,7 @@ class PressurePoisson:
                                 u = self.wall_of[i]
                                 ci = self.c_dummy[i]
                             elif dirichlet == 1:
-                                ci = self.p_known[self.wall_of[i]]
+                                ci = self.dry_dummy_value(i)
                         elif self.unknown[i] == 1:
                             u = i
                         elif dirichlet == 1:
@@ -487,6 +503,6 @@ class PressurePoisson:
             i = self.order[iq]
             if self.kind[i] == DUMMY:
                 w = self.wall_of[i]
-                self.p[i] = self.p_known[w]      # a dry wall's level (0 but with an extrapolated surface)
+                self.p[i] = self.dry_dummy_value(i)    # a dry wall's level (0 but with an extrapolated surface)
                 if self.unknown[w] == 1:
                     self.p[i] = self.p[w] + self.c_dummy[i]

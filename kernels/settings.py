@@ -181,15 +181,6 @@ SCHEMES = {
         "params": dict(_ISPH_PARAMS),
         "steps": {},
     },
-    "still_pool": {
-        "doc": "isph with the paper's free-surface treatment (p = 0 on the surface particles, "
-               "their full pressure gradient) and at most 2 ms a step: for a thin layer of "
-               "still water on a slope (the sill's pool), whose edge particles accelerate to "
-               "0.15-0.26 m/s within 0.5 s under isph at 4 ms or 2 ms, and at 4 ms under "
-               "this treatment (docs/notes/2026-12-22_one_scheme.md)",
-        "params": {**_ISPH_PARAMS, **_PAPER_SURFACE},
-        "steps": {"dt_max": 0.002, "surface_coef": 0.0},
-    },
     "paper": {
         "doc": "the source paper's projection: eq. 17's one PPE with the carried density "
                "error in its source (corrected through the velocity), p = 0 on the "

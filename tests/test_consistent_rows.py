@@ -1,5 +1,5 @@
 """Water at rest is a fixed point of the step: the three choices of the isph scheme that make
-the discrete operators exact for the hydrostatic field (docs/method.md, departures 8-10;
+the discrete operators exact for the hydrostatic field (docs/method.md, departure 7;
 docs/notes/2026-12-24d_consistent_rows.md), each against its formula, and the frozen
 velocity that a 4-deep tank keeps without them."""
 import numpy as np
