@@ -73,14 +73,6 @@ class PressurePoisson:
         self.diag = ti.field(fp, shape=n)
         self.rhs = ti.field(fp, shape=n)
         self.dummy_compression = ti.field(fp, shape=n)   # on walls: their dummies' rho* - rho_t
-        # wall_gravity_flux: the gravity step's share of the fluid-wall pairs' compression,
-        # moved from the fluid's rows (negative) to the walls' (positive)
-        self.wall_gravity_flux = prm.wall_gravity_flux
-        self.wall_gravity_share = ti.field(fp, shape=n)
-        # laplacian_consistency: the last solution's pressure gradient on fluid rows (the
-        # first-order term that a support cut by the free surface leaves in the Laplacian)
-        self.laplacian_consistency = prm.laplacian_consistency
-        self.grad_p_last = ti.Vector.field(2, fp, shape=n)
         # density_error_correction "position": the carried error's share of the source is solved
         # for apart (rhs_err -> p_err, with the same matrix) and moves positions only
         self.split_error = prm.density_error_correction == "position"
@@ -128,10 +120,6 @@ class PressurePoisson:
     def assemble(self, dt: float):
         """The rows for this step (needs rho, rho*, the classification, the list at r*)."""
         self.compress_dummies()
-        if self.wall_gravity_flux:
-            self.book_wall_gravity(dt)
-        if self.laplacian_consistency:
-            self.last_pressure_gradient()
         self.assemble_rows(dt, self.nonzero_dirichlet, self.store_rows)
         self.contract_dummies(self.nonzero_dirichlet, self.store_rows)
         if self.wall_flux:
@@ -170,78 +158,6 @@ class PressurePoisson:
         rs = self.rho_of(i, self.rho_star) + self.rho_of(j, self.rho_star)
         return (m * m / self.rho0[None]) * 8.0 / (rs * rs) * \
             (-r * dwdr_cubic(r, self.h[None])) / (r * r + self.eta2[None])
-
-    @ti.func
-    def dry_dummy_value(self, d):
-        """The pressure of a dummy of a dry wall (no unknown): its wall's level, extended by
-        the hydrostatic increment as a wet wall's dummies are, p_known(w) + c_d, where the wall
-        has a level (the hydrostatic extension of the surface fluid that touches it,
-        kernels/free_surface.py: Adami, Hu & Adams 2012, eq. 27, which gives every wall and
-        dummy particle that extension); 0 where it has none.  A copy of the level instead
-        left a dry wall's dummies rho0 g dx to 2 rho0 g dx low: under a film one particle deep
-        (the sill's pool on its face) the film's gradient was 54-82 % of rho0 g and the film
-        kept 0.11-0.13 m/s into the face (docs/notes/2026-12-24c_wall_rows_and_the_pool.md)."""
-        w = self.wall_of[d]
-        v = 0.0
-        if self.p_known[w] > 0.0:
-            v = self.p_known[w] + self.c_dummy[d]
-        return v
-
-    @ti.kernel
-    def book_wall_gravity(self, dt: ti.f64):
-        """wall_gravity_flux: the summation density books each fluid-wall (and fluid-dummy)
-        pair's compression once in the fluid's row and once in the wall's.  The part of it
-        that the gravity step makes, m (W(r_i + g dt^2 - r_j) - W(r_i - r_j)), is the
-        flux the water's weight puts into the wall: it is moved wholly to the wall's row
-        (a dummy's to its wall particle's), where the hydrostatic field's residual is; in
-        the fluid's row it has no residual to balance.  Booked half and half, a column at
-        rest keeps a frozen velocity into the bed, v = g dt (1 - e)/e, that the position
-        correction cancels every step (a 4-deep tank: bed row -0.0067 m/s, +14 Pa;
-        docs/notes/2026-12-24d_consistent_rows.md).  Only the gravity part is moved: the
-        compression of water streaming over a bed's lattice stays shared (all of it on the
-        wall turns that noise into a push off the bed).  Fluid rows with unknowns only."""
-        h, m, g = self.h[None], self.mass[None], self.gravity[None]
-        for iq in range(self.N):
-            i = self.order[iq]
-            self.wall_gravity_share[i] = 0.0
-        for iq in range(self.N):
-            i = self.order[iq]
-            if self.alive[i] == 1 and self.kind[i] == FLUID and self.unknown[i] == 1:
-                drop = ti.Vector([0.0, -g * dt * dt])      # g dt^2: the gravity step's move
-                for k in range(self.nbr_count[i]):
-                    j = self.nbr[i, k]
-                    if self.kind[j] != FLUID and self.alive[j] == 1:
-                        dw = w_cubic((self.x[i] + drop - self.x[j]).norm(), h) - \
-                            w_cubic((self.x[i] - self.x[j]).norm(), h)
-                        w = j
-                        if self.kind[j] == DUMMY:
-                            w = self.wall_of[j]
-                        self.wall_gravity_share[i] -= m * dw
-                        self.wall_gravity_share[w] += m * dw
-
-    @ti.kernel
-    def last_pressure_gradient(self):
-        """laplacian_consistency: grad p_i of the last solution on the fluid rows with unknowns,
-        kernel-corrected (Bonet & Lok 1999: B_i^-1 sum_j V_j (p_j - p_i) grad W_ij, exact for a
-        linear p), at r*; 0 where B_i is near singular."""
-        h, rho0 = self.h[None], self.rho0[None]
-        vol = self.mass[None] / rho0
-        for iq in range(self.N):
-            i = self.order[iq]
-            self.grad_p_last[i] = ti.Vector([0.0, 0.0])
-            if self.alive[i] == 1 and self.kind[i] == FLUID and self.unknown[i] == 1:
-                s = ti.Vector([0.0, 0.0])
-                B = ti.Matrix([[0.0, 0.0], [0.0, 0.0]])
-                for k in range(self.nbr_count[i]):
-                    j = self.nbr[i, k]
-                    rij = self.xs[i] - self.xs[j]
-                    r = rij.norm()
-                    if r < 2.0 * h and r > 0.0 and self.alive[j] == 1:
-                        gw = dwdr_cubic(r, h) / r * rij
-                        s += vol * (self.p[j] - self.p[i]) * gw
-                        B += vol * (-rij).outer_product(gw)
-                if B.determinant() > 0.25:
-                    self.grad_p_last[i] = B.inverse() @ s
 
     @ti.kernel
     def compress_dummies(self):
@@ -282,13 +198,11 @@ class PressurePoisson:
                 rhs = 0.0
                 cnt = 0
                 near_fs = 0
-                cut = ti.Vector([0.0, 0.0])     # sum_j a_ij (r_j - r_i)
                 for k in range(self.nbr_count[i]):
                     j = self.nbr[i, k]
                     r = (self.xs[i] - self.xs[j]).norm()
                     if r < 2.0 * h and self.alive[j] == 1:
                         a = self.ppe_coef(i, j, r)
-                        cut += a * (self.xs[j] - self.xs[i])
                         col = -1
                         if self.kind[j] == FLUID and self.free_surface[j] == 1:
                             near_fs = 1
@@ -300,7 +214,7 @@ class PressurePoisson:
                                     col = w
                                     rhs += a * self.c_dummy[j]
                                 elif dirichlet == 1:
-                                    rhs += a * self.dry_dummy_value(j)    # a dry wall's level
+                                    rhs += a * self.p_known[w]    # a dry wall's level
                         else:
                             diag += a
                             if self.unknown[j] == 1:
@@ -329,8 +243,6 @@ class PressurePoisson:
                     err = 0.0
                 # this step's compression: rho* - rho_t by summation (eq. 17)
                 comp = self.rho_star[i] - self.rho[i]
-                if ti.static(self.wall_gravity_flux):
-                    comp += self.wall_gravity_share[i]
                 src = 0.0
                 if ti.static(self.split_error):
                     # the velocity's source is this step's compression alone; the carried
@@ -344,19 +256,6 @@ class PressurePoisson:
                 self.row_count[i] = ti.min(cnt, self.max_row)
                 self.diag[i] = diag
                 self.rhs[i] = rhs + vol * src
-                if ti.static(self.laplacian_consistency):
-                    # The row sum_j a_ij (p_i - p_j) misses, for a linear p, the term
-                    # sum_j a_ij (r_j - r_i).grad p_i, which vanishes only in a full
-                    # support: where the free surface cuts the support the hydrostatic
-                    # field is not a solution, and the rows below the surface keep a
-                    # frozen velocity (a 4-deep tank's surface row -0.0061 m/s).  The
-                    # term, with the last solution's gradient, goes to the right-hand
-                    # side (a deferred correction: the matrix stays symmetric), so the
-                    # rows are exact for a linear p (the first-order consistent Laplacian
-                    # of Schwaiger 2008 and Fatehi & Manzari 2011).  Fluid rows only: a
-                    # wall row's one-sidedness is the boundary's flux.
-                    if self.kind[i] == FLUID:
-                        self.rhs[i] -= cut.dot(self.grad_p_last[i])
 
     @ti.kernel
     def wall_hydrostatic_flux(self):
@@ -416,7 +315,7 @@ class PressurePoisson:
                                 u = self.wall_of[i]
                                 ci = self.c_dummy[i]
                             elif dirichlet == 1:
-                                ci = self.dry_dummy_value(i)
+                                ci = self.p_known[self.wall_of[i]]
                         elif self.unknown[i] == 1:
                             u = i
                         elif dirichlet == 1:
@@ -503,6 +402,6 @@ class PressurePoisson:
             i = self.order[iq]
             if self.kind[i] == DUMMY:
                 w = self.wall_of[i]
-                self.p[i] = self.dry_dummy_value(i)    # a dry wall's level (0 but with an extrapolated surface)
+                self.p[i] = self.p_known[w]      # a dry wall's level (0 but with an extrapolated surface)
                 if self.unknown[w] == 1:
                     self.p[i] = self.p[w] + self.c_dummy[i]
