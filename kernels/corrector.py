@@ -14,7 +14,7 @@ import taichi as ti
 from .neighbours import NeighbourGrid
 from .particles import FLUID
 from .sph_kernel import make_taichi_kernel_funcs
-from .state import ParticleState, scalar_field
+from .state import ParticleState, lattice_gradient_norm, scalar_field
 
 w_cubic, dwdr_cubic = make_taichi_kernel_funcs()
 
@@ -50,6 +50,14 @@ class PressureCorrector:
                              "(its surface_normal)")
         self.surface = surface        # the free surface's normal (FreeSurface.surface_normal)
         self.contacts = ti.field(ti.i32, shape=())
+        # gradient_renormalisation: eq. 7 over the lattice reads a linear pressure at
+        # lattice_gradient_norm (0.9908 at h = 1.2 dx), so water at rest needs a gradient
+        # 0.9 % steeper than rho0 g to stand, and a tank's interior sits 0.43 % of
+        # rho0 g H off hydrostatic; divided by it, the tank is within 0.01 %
+        # (docs/notes/2026-12-24d_consistent_rows.md)
+        self.gradient_scale = scalar_field(
+            fp, 1.0 / lattice_gradient_norm(state.dx, state.h_val)
+            if prm.gradient_renormalisation else 1.0)
         # the position correction's displacement: its largest length in one step (0: none),
         # and how many times (particle-steps) the guard or the limit held it
         self.max_shift = scalar_field(fp, (prm.position_correction_limit or 0.0) * state.dx)
@@ -105,7 +113,8 @@ class PressureCorrector:
             # drops out of a full support unchanged)
             if w_fs > 0.0:
                 gp -= (p_fs / w_fs) * cut
-        return gp, gq, near_wall
+        c = self.gradient_scale[None]
+        return gp * c, gq * c, near_wall
 
     @ti.func
     def grad_p_corrected(self, i, p: ti.template(), q: ti.template(), both: ti.template()):

@@ -73,6 +73,13 @@ class PressurePoisson:
         self.diag = ti.field(fp, shape=n)
         self.rhs = ti.field(fp, shape=n)
         self.dummy_compression = ti.field(fp, shape=n)   # on walls: their dummies' rho* - rho_t
+        # wall_gravity_flux: the gravity step's share of the fluid-wall pairs' compression,
+        # moved from the fluid's rows (negative) to the walls' (positive)
+        self.wall_gravity_flux = prm.wall_gravity_flux
+        self.wall_gravity_share = ti.field(fp, shape=n)
+        # hydrostatic_consistency: the fluid rows' first-order term for the hydrostatic part
+        # of the pressure, where the free surface cuts their support (assemble_rows)
+        self.hydrostatic_consistency = prm.hydrostatic_consistency
         # density_error_correction "position": the carried error's share of the source is solved
         # for apart (rhs_err -> p_err, with the same matrix) and moves positions only
         self.split_error = prm.density_error_correction == "position"
@@ -120,6 +127,8 @@ class PressurePoisson:
     def assemble(self, dt: float):
         """The rows for this step (needs rho, rho*, the classification, the list at r*)."""
         self.compress_dummies()
+        if self.wall_gravity_flux:
+            self.book_wall_gravity(dt)
         self.assemble_rows(dt, self.nonzero_dirichlet, self.store_rows)
         self.contract_dummies(self.nonzero_dirichlet, self.store_rows)
         if self.wall_flux:
@@ -158,6 +167,54 @@ class PressurePoisson:
         rs = self.rho_of(i, self.rho_star) + self.rho_of(j, self.rho_star)
         return (m * m / self.rho0[None]) * 8.0 / (rs * rs) * \
             (-r * dwdr_cubic(r, self.h[None])) / (r * r + self.eta2[None])
+
+    @ti.func
+    def dry_dummy_value(self, d):
+        """The pressure of a dummy of a dry wall (no unknown): its wall's level, extended by
+        the hydrostatic increment as a wet wall's dummies are, p_known(w) + c_d, where the wall
+        has a level (the hydrostatic extension of the surface fluid that touches it,
+        kernels/free_surface.py: Adami, Hu & Adams 2012, eq. 27, which gives every wall and
+        dummy particle that extension); 0 where it has none.  A copy of the level instead
+        left a dry wall's dummies rho0 g dx to 2 rho0 g dx low: under a film one particle deep
+        (the sill's pool on its face) the film's gradient was 54-82 % of rho0 g and the film
+        kept 0.11-0.13 m/s into the face (docs/notes/2026-12-24c_wall_rows_and_the_pool.md)."""
+        w = self.wall_of[d]
+        v = 0.0
+        if self.p_known[w] > 0.0:
+            v = self.p_known[w] + self.c_dummy[d]
+        return v
+
+    @ti.kernel
+    def book_wall_gravity(self, dt: ti.f64):
+        """wall_gravity_flux: the summation density books each fluid-wall (and fluid-dummy)
+        pair's compression once in the fluid's row and once in the wall's.  The part of it
+        that the gravity step makes, m (W(r_i + g dt^2 - r_j) - W(r_i - r_j)), is the
+        flux the water's weight puts into the wall: it is moved wholly to the wall's row
+        (a dummy's to its wall particle's), where the hydrostatic field's residual is; in
+        the fluid's row it has no residual to balance.  Booked half and half, a column at
+        rest keeps a frozen velocity into the bed, v = g dt (1 - e)/e, that the position
+        correction cancels every step (a 4-deep tank: bed row -0.0067 m/s, +14 Pa;
+        docs/notes/2026-12-24d_consistent_rows.md).  Only the gravity part is moved: the
+        compression of water streaming over a bed's lattice stays shared (all of it on the
+        wall turns that noise into a push off the bed).  Fluid rows with unknowns only."""
+        h, m, g = self.h[None], self.mass[None], self.gravity[None]
+        for iq in range(self.N):
+            i = self.order[iq]
+            self.wall_gravity_share[i] = 0.0
+        for iq in range(self.N):
+            i = self.order[iq]
+            if self.alive[i] == 1 and self.kind[i] == FLUID and self.unknown[i] == 1:
+                drop = ti.Vector([0.0, -g * dt * dt])      # g dt^2: the gravity step's move
+                for k in range(self.nbr_count[i]):
+                    j = self.nbr[i, k]
+                    if self.kind[j] != FLUID and self.alive[j] == 1:
+                        dw = w_cubic((self.x[i] + drop - self.x[j]).norm(), h) - \
+                            w_cubic((self.x[i] - self.x[j]).norm(), h)
+                        w = j
+                        if self.kind[j] == DUMMY:
+                            w = self.wall_of[j]
+                        self.wall_gravity_share[i] -= m * dw
+                        self.wall_gravity_share[w] += m * dw
 
     @ti.kernel
     def compress_dummies(self):
@@ -198,11 +255,21 @@ class PressurePoisson:
                 rhs = 0.0
                 cnt = 0
                 near_fs = 0
+                cut = ti.Vector([0.0, 0.0])     # sum_j a_ij (r_j - r_i)
+                # the kernel-correction matrix sum_j V_j (r_j - r_i) (x) grad W_ij (Bonet &
+                # Lok 1999): near singular where the support is too sparse or one-sided to
+                # carry a gradient
+                B = ti.Matrix([[0.0, 0.0], [0.0, 0.0]])
                 for k in range(self.nbr_count[i]):
                     j = self.nbr[i, k]
-                    r = (self.xs[i] - self.xs[j]).norm()
+                    rij = self.xs[i] - self.xs[j]
+                    r = rij.norm()
                     if r < 2.0 * h and self.alive[j] == 1:
                         a = self.ppe_coef(i, j, r)
+                        cut += a * (self.xs[j] - self.xs[i])
+                        if ti.static(self.hydrostatic_consistency):
+                            if r > 0.0:
+                                B += vol * (-rij).outer_product(dwdr_cubic(r, h) / r * rij)
                         col = -1
                         if self.kind[j] == FLUID and self.free_surface[j] == 1:
                             near_fs = 1
@@ -214,7 +281,7 @@ class PressurePoisson:
                                     col = w
                                     rhs += a * self.c_dummy[j]
                                 elif dirichlet == 1:
-                                    rhs += a * self.p_known[w]    # a dry wall's level
+                                    rhs += a * self.dry_dummy_value(j)    # a dry wall's level
                         else:
                             diag += a
                             if self.unknown[j] == 1:
@@ -243,6 +310,8 @@ class PressurePoisson:
                     err = 0.0
                 # this step's compression: rho* - rho_t by summation (eq. 17)
                 comp = self.rho_star[i] - self.rho[i]
+                if ti.static(self.wall_gravity_flux):
+                    comp += self.wall_gravity_share[i]
                 src = 0.0
                 if ti.static(self.split_error):
                     # the velocity's source is this step's compression alone; the carried
@@ -256,6 +325,25 @@ class PressurePoisson:
                 self.row_count[i] = ti.min(cnt, self.max_row)
                 self.diag[i] = diag
                 self.rhs[i] = rhs + vol * src
+                if ti.static(self.hydrostatic_consistency):
+                    # For a linear p the row sum_j a_ij (p_i - p_j) misses the term
+                    # sum_j a_ij (r_j - r_i).grad p, which vanishes only in a full support:
+                    # where the free surface cuts the support, water at rest is not a
+                    # solution and the rows under the surface keep a frozen velocity (a
+                    # 4-deep tank's surface row -0.0061 m/s).  The term is added for the
+                    # hydrostatic part of p, whose gradient rho0 g is known exactly, on the
+                    # right-hand side (the matrix stays symmetric): the rows are exact for
+                    # water at rest.  The whole gradient, taken from the last solve (the
+                    # deferred first-order correction of Schwaiger 2008), feeds each solve's
+                    # short-wave error into the next: a column slumping at Courant 0.1 put
+                    # 19 % of its water in tension in one step, and the README's column
+                    # blew up in its splash (docs/notes/2026-12-24e_hydrostatic_rows.md).
+                    # Fluid rows only: a wall row's one-sidedness is the boundary's flux.
+                    # And only where the support carries a gradient (det B > 0.25): in a
+                    # sparse or one-sided support (a tongue, a splash) the term put 1.75 %
+                    # of the slumping column's water in tension, against 0 without it there.
+                    if self.kind[i] == FLUID and B.determinant() > 0.25:
+                        self.rhs[i] += cut[1] * rho0 * self.gravity[None]
 
     @ti.kernel
     def wall_hydrostatic_flux(self):
@@ -315,7 +403,7 @@ class PressurePoisson:
                                 u = self.wall_of[i]
                                 ci = self.c_dummy[i]
                             elif dirichlet == 1:
-                                ci = self.p_known[self.wall_of[i]]
+                                ci = self.dry_dummy_value(i)
                         elif self.unknown[i] == 1:
                             u = i
                         elif dirichlet == 1:
@@ -402,6 +490,6 @@ class PressurePoisson:
             i = self.order[iq]
             if self.kind[i] == DUMMY:
                 w = self.wall_of[i]
-                self.p[i] = self.p_known[w]      # a dry wall's level (0 but with an extrapolated surface)
+                self.p[i] = self.dry_dummy_value(i)    # a dry wall's level (0 but with an extrapolated surface)
                 if self.unknown[w] == 1:
                     self.p[i] = self.p[w] + self.c_dummy[i]

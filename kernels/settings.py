@@ -164,7 +164,8 @@ def _S(kind, default, help, unit="", group="", solver=False, **kw):
 # from the paper", and docs/notes/.
 _ISPH_PARAMS = {"density_error_correction": "position", "free_surface_pressure": "extrapolated",
                 "surface_pressure_gradient": "normal", "wall_hydrostatic_flux": True,
-                "fluid_contact": 0.5}
+                "wall_gravity_flux": True, "hydrostatic_consistency": True,
+                "gradient_renormalisation": True, "fluid_contact": 0.5}
 # the paper's free-surface treatment: p = 0 on the surface particles, their full gradient
 _PAPER_SURFACE = {"free_surface_pressure": "zero", "surface_pressure_gradient": "full"}
 
@@ -173,19 +174,12 @@ SCHEMES = {
         "doc": "the default: the projection with the density error corrected through the "
                "positions (Hu & Adams 2007), p = 0 where the water ends (dx/2 beyond the "
                "surface particles), the surface particles' pressure gradient along their "
-               "normal, the wall strips' hydrostatic flux, contact guards at walls and "
-               "between closing surface pairs; Courant 0.4",
+               "normal, the wall strips' hydrostatic flux, the gravity step's compression "
+               "against a wall booked to the wall, PPE rows exact for the hydrostatic pressure "
+               "under the free surface, eq. 7's gradient renormalised on the lattice, "
+               "contact guards at walls and between closing surface pairs; Courant 0.4",
         "params": dict(_ISPH_PARAMS),
         "steps": {},
-    },
-    "still_pool": {
-        "doc": "isph with the paper's free-surface treatment (p = 0 on the surface particles, "
-               "their full pressure gradient) and at most 2 ms a step: for a thin layer of "
-               "still water on a slope (the sill's pool), whose edge particles accelerate to "
-               "0.15-0.26 m/s within 0.5 s under isph at 4 ms or 2 ms, and at 4 ms under "
-               "this treatment (docs/notes/2026-12-22_one_scheme.md)",
-        "params": {**_ISPH_PARAMS, **_PAPER_SURFACE},
-        "steps": {"dt_max": 0.002, "surface_coef": 0.0},
     },
     "paper": {
         "doc": "the source paper's projection: eq. 17's one PPE with the carried density "
@@ -193,7 +187,9 @@ SCHEMES = {
                "free-surface particles, the full pressure gradient, no fluid contact; "
                "Courant 0.1, at most 2 ms a step",
         "params": {"density_error_correction": "velocity", **_PAPER_SURFACE,
-                   "wall_hydrostatic_flux": False, "fluid_contact": 0.0},
+                   "wall_hydrostatic_flux": False, "wall_gravity_flux": False,
+                   "hydrostatic_consistency": False, "gradient_renormalisation": False,
+                   "fluid_contact": 0.0},
         "steps": {"courant": 0.1, "dt_max": 0.002, "surface_coef": 0.02, "error_cg_tol": 0.0},
     },
 }

@@ -57,6 +57,16 @@ _SCHEME_FIELDS = [
     ("surface_pressure_gradient", str),
     # each wet wall group gets the hydrostatic flux along the wall strip (kernels/ppe.py)
     ("wall_hydrostatic_flux", bool),
+    # the gravity step's share of each fluid-wall pair's compression booked to the wall's
+    # row, not half to the fluid's (kernels/ppe.py, book_wall_gravity)
+    ("wall_gravity_flux", bool),
+    # the PPE's fluid rows exact for the hydrostatic pressure where the free surface cuts
+    # their support: the first-order term with rho0 g on the right-hand side
+    # (kernels/ppe.py, assemble_rows)
+    ("hydrostatic_consistency", bool),
+    # eq. 7's symmetric gradient divided by its value for a linear field on the lattice
+    # (kernels/state.py, lattice_gradient_norm)
+    ("gradient_renormalisation", bool),
     # in l0: a closing pair of which one was free surface, that the predictor would bring
     # nearer than this, loses its closing velocity (kernels/contact.py; 0: off)
     ("fluid_contact", float),

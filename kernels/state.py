@@ -12,7 +12,7 @@ import taichi as ti
 
 from .particles import DUMMY, FLUID, ParticleSet
 from .runtime import parallel_threads
-from .sph_kernel import w_numpy
+from .sph_kernel import dwdr_numpy, w_numpy
 
 
 class SolverError(RuntimeError):
@@ -76,6 +76,17 @@ def lattice_density(rho0, dx, h):
     k = np.arange(-4, 5)
     r = dx * np.hypot(*np.meshgrid(k, k))
     return float(rho0 * dx * dx * w_numpy(r, h).sum())
+
+
+def lattice_gradient_norm(dx, h):
+    """sum_j V_j (x_j - x_i)^2 |W'(r_ij)| / r_ij over a square lattice of spacing dx: the factor by
+    which eq. 7's symmetric gradient reads a linear pressure there (0.9908 at h = 1.2 dx, the
+    cubic spline; 1 for the exact kernel integral)."""
+    k = dx * np.arange(-4, 5)
+    x, y = (a.ravel() for a in np.meshgrid(k, k))
+    r = np.hypot(x, y)
+    m = r > 0
+    return float(np.sum(dx * dx * x[m] ** 2 / r[m] * -dwdr_numpy(r[m], h)))
 
 
 @ti.data_oriented

@@ -28,7 +28,7 @@ step; the initial field is the first solve's warm start.  The probes pool_max_sp
 pool) and pool_flat_max_speed (pool particles over the flat bed) measure the rest; metrics()
 reports them over the first 0.5 s and until the front reaches the sill toe.
 
-Water at rest (settle_time, default 1 s): before t = 0 the pool is run alone (the reservoir
+Water at rest (settle_time, default 3 s): before t = 0 the pool is run alone (the reservoir
 held out), its velocities damped by exp(-dt / 0.1 s) each step, then every velocity is set to
 zero (ISPHSolver.settle).  At dx = 0.05 the pool's fastest particle over the first 0.5 s fell
 from 0.43 m/s to 0.045 m/s (0.14 to 0.021 m/s over the flat bed).

@@ -11,7 +11,7 @@ pool_level: 0.15          # m, still-water level of the downstream pool (0: dry 
 wall_height: 1.0          # m, height of both end walls
 gauges: [19.5, 25.5, 28.5, 35.5]   # G4, G10, G13, G20 (named G<round(x - gate_x)>)
 arrival_threshold: 0.02   # m above the initial depth: the front has arrived at a gauge
-settle_time: 1.0          # s: the pool relaxed to rest (damped, reservoir held out) before t = 0
+settle_time: 3.0          # s: the pool relaxed to rest (damped, reservoir held out) before t = 0
 dx: 0.025                 # 30 x 620 = 18,600 reservoir particles
 t_end: 40.0
 output_interval: 0.5
@@ -25,7 +25,3 @@ gauge_interval: 0.02
 wall_shear: log_law
 # pressure on the sill's upstream face (midway up) and at the foot of the downstream end wall
 pressure_probes: {sill_face: [27.0, 0.215], end_wall: [37.98, 0.02]}
-# the named scheme for a thin still pool on a slope (kernels/settings.py, SCHEMES): under
-# the default isph scheme the pool's edge on the sill face accelerates to 0.15-0.21 m/s
-# within 0.5 s (at 4 ms and at 2 ms a step), under this one to 0.07 m/s
-scheme: still_pool

@@ -132,7 +132,8 @@ def test_density_source_of_eq_17(ti_debug):
     # V_i ((rho* - rho_t) + max(rho_t - rho_lat, 0)) / (rho0 dt^2)
     dt = 0.002
     sol, s, ps = tank_solver(density_error_correction="velocity", free_surface_pressure="zero",
-                             wall_hydrostatic_flux=False)
+                             wall_hydrostatic_flux=False, wall_gravity_flux=False,
+                             hydrostatic_consistency=False)
     step_to_ppe(sol, dt)
     rho, rs = sol.rho.to_numpy(), sol.rho_star.to_numpy()
     kind, unknown = sol.kind.to_numpy(), sol.unknown.to_numpy() == 1

@@ -48,11 +48,6 @@ def test_no_source_file_holds_a_second_list_of_defaults():
                 assert "ENGINE_DEFAULTS" not in text and "SOLVER_KEYS" not in text, f
 
 
-# the one built-in scene that does not run the default scheme, and why (its pool's edge):
-# kernels/settings.py SCHEMES["still_pool"]
-NOT_DEFAULT = {"sill": "still_pool"}
-
-
 @pytest.mark.parametrize("name", scene_names())
 def test_builtin_scenes_set_no_numerics_and_run_a_named_scheme(name):
     sc = get_scene(name)
@@ -60,7 +55,7 @@ def test_builtin_scenes_set_no_numerics_and_run_a_named_scheme(name):
     numerics = [k for k in own if k in SHARED_SETTINGS and k not in SCENE_SETTABLE]
     assert numerics == []
     s = sc.resolve({})
-    assert s["scheme"] == NOT_DEFAULT.get(name, "isph")
+    assert s["scheme"] == "isph"           # every built-in scene runs the default scheme
     steps = SCHEMES[s["scheme"]]["steps"]
     for k in SOLVER_SETTING_KEYS:
         if k not in SCENE_SETTABLE:

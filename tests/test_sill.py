@@ -181,15 +181,15 @@ def test_run_mass_exact(scene, run):
 
 @pytest.mark.slow
 def test_pool_at_rest_before_bore(scene, run):
-    """The pool is settled before t = 0 (settle_time 1 s: run alone, damped, velocities then
-    zeroed).  Measured at dx = 0.05 over the first 0.5 s at the scene's defaults (the position
-    correction at Courant 0.4, dt_max 0.002 s, the wall strips' flux; one 0.6 s run): the
-    pool's fastest particle 0.068 m/s, 0.026 m/s over the flat bed (at the 4 ms step of the
-    hump 0.265 and 0.078; eq. 17 at Courant 0.1, the earlier default, two runs: 0.044 and
-    0.045 m/s, 0.021 over the flat bed, median <= 0.0044 m/s, none of the 424 faster than
-    0.05 m/s in the snapshots; without settling: 0.43 m/s, 0.14 m/s over the flat bed, 7 %
-    faster than 0.05 m/s).  The front is then still 5 m from the sill.  Later
-    the 3-particle-deep pool stirs up (a known defect, see the docstring of scenes/sill.py)."""
+    """The pool is settled before t = 0 (settle_time 3 s: run alone, damped, velocities then
+    zeroed).  Measured at dx = 0.05 over the first 0.5 s at the scene's defaults (scheme isph,
+    one run, docs/notes/2026-12-24d_consistent_rows.md): the pool's fastest particle 0.078 m/s
+    over every step, 0.016 m/s over the flat bed, median <= 0.0023 m/s, 0.7 % faster than
+    0.05 m/s (before the rows exact for water at rest and the dry walls' dummies, isph kept
+    the film on the sill face at 0.15-0.18 m/s and ran the sill on a scheme of its own; without
+    settling: 0.43 m/s, 0.14 m/s over the flat bed, 7 % faster than 0.05 m/s).  The front is
+    then still 5 m from the sill.  Later the 3-particle-deep pool stirs up (a known defect,
+    see the docstring of scenes/sill.py)."""
     s, out, summary, rd = run
     n_res = scene.reservoir_count(s)
     snaps = [st for st in _snapshots(rd) if st["t"] <= 0.5 + 1e-9]

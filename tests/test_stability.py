@@ -212,15 +212,20 @@ def test_tank_surface_row_holds_at_the_large_step(tmp_path):
 
 
 @pytest.mark.slow
-@pytest.mark.parametrize("gradient", ["full", "normal"])
-def test_tank_one_step_map_surface_modes(gradient):
+@pytest.mark.parametrize("gradient, consistent", [("full", False), ("full", True),
+                                                  ("normal", True)])
+def test_tank_one_step_map_surface_modes(gradient, consistent):
     """Linear stability of the tank at rest (dx 0.04, 150 fluid particles, its defaults at a
     step of 0.003 s) under one step: the eigenvalues of the Jacobian of (x, v) -> (x', v')
-    (tests/stability_helpers.py).  With the full pressure gradient on the surface particles
-    (the paper's) a real eigenvalue above 1 belongs to the top row's horizontal positions:
-    they pair (measured 1.0076, 80 % of the mode in the top row; at dx 0.02 1.0052).  With
-    surface_pressure_gradient normal no mode grows faster than the tank's sloshing, a complex
-    pair within 4e-4 of the unit circle (measured |lambda| 1.00038), and none is static."""
+    (tests/stability_helpers.py).  Without the rows exact for water at rest (method.md,
+    departure 7: `consistent` False) the full pressure gradient on the surface particles
+    (the paper's) has a real eigenvalue above 1 that belongs to the top row's horizontal
+    positions: they pair (measured 1.0076, 80 % of the mode in the top row; at dx 0.02
+    1.0052), which is why the surface particles take the normal component (departure 3).
+    With the consistent rows that mode is gone under either gradient (measured with the full
+    one: 0.99968, 2026-12-24); with the normal gradient no mode grows faster than the tank's
+    sloshing, a complex pair within 4e-4 of the unit circle (measured |lambda| 1.00038), and
+    none is static."""
     from kernels.runtime import init_taichi
     from kernels.settings import solver_arguments
     from kernels.solver import ISPHSolver, SolverParams
@@ -228,7 +233,9 @@ def test_tank_one_step_map_surface_modes(gradient):
     sc = get_scene("hydrostatic")
     s = sc.resolve({"dx": 0.04, "surface_coef": 0.0, "cg_tol": 1e-12, "cg_max_iter": 5000})
     init_taichi(arch="cpu", precision="f64", threads=1)
-    prm = SolverParams(**{**solver_arguments(s), "surface_pressure_gradient": gradient})
+    rows = {} if consistent else {"wall_gravity_flux": False, "hydrostatic_consistency": False,
+                                  "gradient_renormalisation": False}
+    prm = SolverParams(**{**solver_arguments(s), "surface_pressure_gradient": gradient, **rows})
     solver = ISPHSolver(sc.create_particles(s), prm)
     dt = 0.003
     for _ in range(100):                      # past the start's transient (0.3 s)
@@ -238,7 +245,7 @@ def test_tank_one_step_map_surface_modes(gradient):
     lam, vec = np.linalg.eig(one_step_jacobian(solver, dt, fluid))
     # the static modes: eigenvalues on the real axis (a period of 2,000 steps or more)
     static = np.flatnonzero(np.abs(lam.imag) < 3e-3)
-    if gradient == "full":
+    if not consistent:
         k = static[np.argmax(lam.real[static])]
         w = np.abs(vec[:, k]) ** 2
         nf = len(fluid)
@@ -246,10 +253,11 @@ def test_tank_one_step_map_surface_modes(gradient):
         share_top = per_particle[top].sum() / per_particle.sum()
         assert lam.real[k] > 1.004 and share_top > 0.6, (lam[k], share_top)
     else:
-        # measured: no static mode at all (every eigenvalue 0.0089 or more off the real
-        # axis: each displacement is restored, as an oscillation)
         assert np.all(lam.real[static] < 1.0005), lam[static]
-        assert np.abs(lam).max() < 1.001, np.abs(lam).max()
+        if gradient == "normal":
+            # measured: no static mode at all (every eigenvalue 0.0089 or more off the
+            # real axis: each displacement is restored, as an oscillation)
+            assert np.abs(lam).max() < 1.001, np.abs(lam).max()
 
 
 SMALL_SILL = dict(flume_length=6.0, gate_x=1.0, reservoir_depth=0.3, sill_toe=2.0,
