@@ -118,10 +118,12 @@ def test_hydrostatic_consistency_term_is_the_rows_first_order_error(ti_debug):
             (-r[js] * dwdr_numpy(r[js], h)) / (r[js] ** 2 + eta2)
         want = RHO0 * G * np.sum(a * (x[js, 1] - x[i, 1]))
         assert d[i] == pytest.approx(want, rel=1e-9, abs=1e-12)
-    # under the surface the term is of the row's own size (the hydrostatic residual) and
-    # takes pressure away (the support reaches down); in a full support it is round-off
+    # right under the surface the term is of the row's own size (the hydrostatic residual;
+    # positive: the pairs with the surface particles, whose rho* the cut support lowers,
+    # weigh more in eq. 17's 8 / (rho_i + rho_j)^2 than the two rows below); in a full
+    # support it is round-off
     scale = np.abs(d[top]).max()
-    assert np.all(d[top[x[top, 1] > H - 2 * h]] < -1e-3 * np.abs(rhs_plain[rows]).max())
+    assert np.all(d[top[x[top, 1] > H - 2 * h]] > 0.1 * np.abs(rhs_plain[rows]).max())
     assert np.abs(d[deep]).max() < 1e-9 * scale
 
 
