@@ -13,7 +13,7 @@ import taichi as ti
 
 from .neighbours import NeighbourGrid
 from .particles import FLUID
-from .sph_kernel import make_taichi_kernel_funcs
+from .sph_kernel import GRADIENT_SUPPORT_DET, make_taichi_kernel_funcs
 from .state import ParticleState, lattice_gradient_norm, scalar_field
 
 w_cubic, dwdr_cubic = make_taichi_kernel_funcs()
@@ -143,7 +143,7 @@ class PressureCorrector:
                 near_wall = 1
         det = B.determinant()
         gp, gq = s, sq
-        if det > 0.25:        # too few neighbours to trust the correction: keep it plain
+        if det > GRADIENT_SUPPORT_DET:   # too few neighbours to trust the correction: keep it plain
             Binv = B.inverse()
             gp, gq = Binv @ s, Binv @ sq
         return gp / rho0, gq / rho0, near_wall

@@ -24,7 +24,7 @@ from .capacity import CSR_MEAN_ROW_CAPACITY, PPE_ROW_EXTRA, WALL_DUMMY_CAPACITY
 from .neighbours import NeighbourGrid
 from .particles import DUMMY, FLUID, WALL
 from .scan import ExclusiveScan
-from .sph_kernel import make_taichi_kernel_funcs
+from .sph_kernel import GRADIENT_SUPPORT_DET, make_taichi_kernel_funcs
 from .state import ParticleState, SolverError, lattice_density, scalar_field
 
 w_cubic, dwdr_cubic = make_taichi_kernel_funcs()
@@ -255,10 +255,9 @@ class PressurePoisson:
                 rhs = 0.0
                 cnt = 0
                 near_fs = 0
-                cut = ti.Vector([0.0, 0.0])     # sum_j a_ij (r_j - r_i)
-                # the kernel-correction matrix sum_j V_j (r_j - r_i) (x) grad W_ij (Bonet &
-                # Lok 1999): near singular where the support is too sparse or one-sided to
-                # carry a gradient
+                # hydrostatic_consistency: sum_j a_ij (y_j - y_i), and the kernel-correction
+                # matrix B (kernels/sph_kernel.py, GRADIENT_SUPPORT_DET), on fluid rows
+                cut_y = 0.0
                 B = ti.Matrix([[0.0, 0.0], [0.0, 0.0]])
                 for k in range(self.nbr_count[i]):
                     j = self.nbr[i, k]
@@ -266,9 +265,9 @@ class PressurePoisson:
                     r = rij.norm()
                     if r < 2.0 * h and self.alive[j] == 1:
                         a = self.ppe_coef(i, j, r)
-                        cut += a * (self.xs[j] - self.xs[i])
                         if ti.static(self.hydrostatic_consistency):
-                            if r > 0.0:
+                            if self.kind[i] == FLUID and r > 0.0:
+                                cut_y -= a * rij[1]
                                 B += vol * (-rij).outer_product(dwdr_cubic(r, h) / r * rij)
                         col = -1
                         if self.kind[j] == FLUID and self.free_surface[j] == 1:
@@ -342,8 +341,8 @@ class PressurePoisson:
                     # And only where the support carries a gradient (det B > 0.25): in a
                     # sparse or one-sided support (a tongue, a splash) the term put 1.75 %
                     # of the slumping column's water in tension, against 0 without it there.
-                    if self.kind[i] == FLUID and B.determinant() > 0.25:
-                        self.rhs[i] += cut[1] * rho0 * self.gravity[None]
+                    if self.kind[i] == FLUID and B.determinant() > GRADIENT_SUPPORT_DET:
+                        self.rhs[i] += cut_y * rho0 * self.gravity[None]
 
     @ti.kernel
     def wall_hydrostatic_flux(self):

@@ -26,6 +26,13 @@ def dwdr_numpy(r, h):
                     np.where(q < 2.0, -s * 0.75 * (2.0 - q) ** 2, 0.0))
 
 
+# det of the kernel-correction matrix B = sum_j V_j (r_j - r_i) (x) grad W_ij (Bonet & Lok
+# 1999; the identity in a full support) below which a particle's support is too sparse or
+# one-sided to carry a gradient: the corrected gradient (kernels/corrector.py) and the PPE's
+# hydrostatic first-order term (kernels/ppe.py) are then left off
+GRADIENT_SUPPORT_DET = 0.25
+
+
 def make_taichi_kernel_funcs():
     """Taichi versions, created on demand so that importing this module needs no Taichi."""
     import taichi as ti
