@@ -247,10 +247,11 @@ SHARED_SETTINGS = {
                      "physics", True, choices=["none", "smagorinsky"]),
     "smagorinsky_cs": _S("float", 0.12, "Smagorinsky constant Cs of turbulence smagorinsky",
                          "", "physics", True, min=0.0, max=1.0),
-    "wall_shear": _S("str", "no_slip", "shear at walls: no_slip (the paper: the laminar "
-                     "viscosity against walls at rest) or log_law (the turbulent shear of the "
-                     "law of the wall, a wall function)", "", "physics", True,
-                     choices=["no_slip", "log_law"]),
+    "wall_shear": _S("str", "log_law", "shear at walls: log_law (the shear of the law of "
+                     "the wall, a wall function: a flume's bed) or no_slip (the paper: the "
+                     "laminar viscosity against walls at rest, about 1/30 of a turbulent "
+                     "stream's bed shear)", "", "physics", True,
+                     choices=["log_law", "no_slip"]),
     "wall_roughness": _S("float", 0.0, "equivalent sand roughness ks of wall_shear log_law; "
                          "0: hydraulically smooth", "m", "physics", True, min=0.0, max=0.1),
     "n_dummy": _S("int", 2, "dummy rows outside each wall row", "", "physics", False,

@@ -10,9 +10,9 @@ hump_base: 1.0            # m (to x = 2.5 m, x/h0 = 10)
 hump_height: 0.075        # m (crest at x = 2.0 m)
 profile_T_extra: []       # extra profile times T = t sqrt(g/h0) besides the paper's eight
 dx: 0.014                 # m, the paper's l0 (332 x 18 = 5,976 fluid particles)
-# the bed's turbulent shear by the law of the wall (smooth bed), not the laminar no-slip of
-# the paper: the reflected bore came 0.4-0.7 h0 late without it (docs/notes/archive/speed_accuracy_2026-12-16.md)
-wall_shear: log_law
+# the bed's shear is the engine's default law of the wall (smooth bed), not the laminar
+# no-slip of the paper: the reflected bore came 0.4-0.7 h0 late with that
+# (docs/notes/archive/speed_accuracy_2026-12-16.md)
 t_end: 9.5                # s (T = 59.5)
 output_interval: 0.25
 gauge_interval: 0.01

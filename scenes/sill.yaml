@@ -16,12 +16,11 @@ dx: 0.025                 # 30 x 620 = 18,600 reservoir particles
 t_end: 40.0
 output_interval: 0.5
 gauge_interval: 0.02
-# the flume's bed friction, physics the case needs (docs/validation/sill.md): the law of the
-# wall at the bed (as the hump's), whose shear on water that moves as a plug over the bed
-# (no turbulence closure: the first particle moves at about the depth mean) is that of
-# Manning's n = 0.010-0.013 s m^-1/3 at these depths, speeds and spacings, the n = 0.0125
-# that the data's source gives the flume; the rough law (ks = 1.1 mm for n = 0.0125 by
-# Strickler) gives such a plug 1.7-2.5 times that shear
-wall_shear: log_law
+# the flume's bed friction (docs/validation/sill.md) is the engine's default law of the wall
+# (smooth), whose shear on water that moves as a plug over the bed (no turbulence closure:
+# the first particle moves at about the depth mean) is that of Manning's n = 0.010-0.013
+# s m^-1/3 at these depths, speeds and spacings, the n = 0.0125 that the data's source gives
+# the flume; the rough law (ks = 1.1 mm for n = 0.0125 by Strickler) gives such a plug
+# 1.7-2.5 times that shear
 # pressure on the sill's upstream face (midway up) and at the foot of the downstream end wall
 pressure_probes: {sill_face: [27.0, 0.215], end_wall: [37.98, 0.02]}

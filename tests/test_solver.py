@@ -396,7 +396,7 @@ def test_wall_shear_factor_is_the_no_slip_shear(ti_debug):
     # no slip: tau = rho nu U K exactly on the lattice (K of wall_shear_factor), up to the
     # summation density's departure from rho0 in the first rows (< 1 %)
     nu, U = 1e-3, 1.0
-    tau, solver, dx = _stream_over_bed(ti_debug, dict(nu=nu), U=U)
+    tau, solver, dx = _stream_over_bed(ti_debug, dict(nu=nu, wall_shear="no_slip"), U=U)
     assert tau > 0
     assert abs(tau / (1000.0 * nu * U * solver.predictor.wall_k_val) - 1.0) < 0.02
 
@@ -425,10 +425,11 @@ def test_log_law_wall_shear(ti_debug, ks):
     assert abs(solver.predictor.last_nu_wall / nu_wall - 1.0) < 1e-12, (
         solver.predictor.last_nu_wall, nu_wall)
     # the laminar no-slip shear is 2-3 orders of magnitude smaller
-    tau_lam, _, _ = _stream_over_bed(ti_debug, dict(nu=nu), U=U)
+    tau_lam, _, _ = _stream_over_bed(ti_debug, dict(nu=nu, wall_shear="no_slip"), U=U)
     assert tau_lam < 0.05 * tau
     # a stream into the bed: the wall function adds nothing along the normal
     n_log, _, _ = _stream_over_bed(ti_debug, dict(nu=nu, wall_shear="log_law",
                                                   wall_roughness=ks), U=U, normal=True)
-    n_lam, _, _ = _stream_over_bed(ti_debug, dict(nu=nu), U=U, normal=True)
+    n_lam, _, _ = _stream_over_bed(ti_debug, dict(nu=nu, wall_shear="no_slip"), U=U,
+                                   normal=True)
     assert n_lam > 0 and abs(n_log / n_lam - 1.0) < 1e-9
