@@ -62,6 +62,18 @@ def test_builtin_scenes_set_no_numerics_and_run_a_named_scheme(name):
             assert s[k] == steps.get(k, SHARED_DEFAULTS[k]), (name, k)
 
 
+@pytest.mark.parametrize("name", scene_names() + [
+    os.path.join(EXAMPLES, f) for f in ("column_against_wall.py", "wet_bed_dambreak.py")])
+def test_every_scene_runs_exactly_the_engines_parameters(name):
+    # Law: no built-in scene sets a solver parameter of its own, numerics or physics (the
+    # walls' shear is the law of the wall for every scene); the example scenes, written as
+    # a user would, get the same parameters
+    from kernels.solver import SolverParams
+    s = get_scene(name).resolve({})
+    assert SolverParams(**solver_arguments(s)) == SolverParams()
+    assert s["wall_shear"] == "log_law" and s["wall_roughness"] == 0.0
+
+
 def test_a_scene_that_sets_numerics_in_its_defaults_is_refused():
     class Tuned(Scene):
         name = "tuned"
