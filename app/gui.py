@@ -82,6 +82,7 @@ def reset_solver(solver, ps):
     solver.step_count = 0
     solver.removed_total = 0
     solver.last_vmax = None
+    solver.last_pmax = None
     solver.last_accel = solver.params.g
 
 

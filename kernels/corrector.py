@@ -64,6 +64,7 @@ class PressureCorrector:
         self.shift_held = ti.field(ti.i64, shape=())
         self.shift_limited = ti.field(ti.i64, shape=())
         self.max_speed = ti.field(fp, shape=())
+        self.max_pressure = ti.field(fp, shape=())
         self.kinetic = ti.field(ti.f64, shape=())
         self.n_fluid_alive = ti.field(ti.i32, shape=())
 
@@ -155,6 +156,7 @@ class PressureCorrector:
         in one pass over the neighbours)."""
         m = self.mass[None]
         self.max_speed[None] = 0.0
+        self.max_pressure[None] = 0.0
         self.kinetic[None] = 0.0
         self.n_fluid_alive[None] = 0
         for iq in range(self.N):
@@ -235,6 +237,7 @@ class PressureCorrector:
                 self.v[i] = vnew
                 sp = vnew.norm()
                 ti.atomic_max(self.max_speed[None], sp)
+                ti.atomic_max(self.max_pressure[None], self.p[i])
                 self.kinetic[None] += ti.cast(0.5 * m * sp * sp, ti.f64)
                 self.n_fluid_alive[None] += 1
 

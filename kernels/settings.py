@@ -213,11 +213,12 @@ SHARED_SETTINGS = {
                   min=0.0, max=0.5, exclusive_min=True),
     "dt_max": _S("float", 0.004, "largest adaptive step", "s", "time step", True,
                  min=0.0, max=0.1, exclusive_min=True),
-    "surface_coef": _S("float", 0.08, "adaptive step: dt <= surface_coef sqrt(l0/g), the "
-                       "free surface's bound (it binds where the water is slow: a tank at "
-                       "rest); 0 disables", "", "time step", True, min=0.0, max=1.0),
+    "surface_coef": _S("float", 0.0, "adaptive step: dt <= surface_coef sqrt(l0/g), a "
+                       "free-surface bound (scheme paper: 0.02, its top row pairs at a larger "
+                       "step); 0 disables", "", "time step", True, min=0.0, max=1.0),
     "fixed_dt_check": _S("str", "cut", "a fixed dt above the stability limit (eq. 20 at "
-                         "Courant 0.5, force criterion): cut it to the limit, or stop the run",
+                         "Courant 0.5, the force criterion, the pressure bound at 0.7): cut it "
+                         "to the limit, or stop the run",
                          "", "time step", True, choices=["cut", "stop"]),
     # --- the pressure solve
     "cg_tol": _S("float", 1e-4, "CG relative residual tolerance of the pressure solve", "",

@@ -76,6 +76,10 @@ _CONSTANTS = [
     ("g", float, 9.81),               # m/s^2, acting along -y
     ("viscous_coef", float, 0.1),     # eq. 20: dt <= viscous_coef l0^2 / nu (paper: 0.1)
     ("force_coef", float, 0.25),      # dt <= force_coef sqrt(h / max|a|), a = g + viscous
+    # dt <= pressure_coef l0 / sqrt(p_max / rho0), p_max the largest fluid pressure of the
+    # last step: the bed row under deep water oscillates and blows up at 1.0 (measured on the
+    # tank at rest, docs/notes/2026-12-24g_pressure_step_bound.md); 0.7 held
+    ("pressure_coef", float, 0.5),
     ("wall_contact", float, 0.75),    # in l0: closing speed removed within this of a wall
     # the position correction: the most the error's displacement moves a particle in one
     # step, in l0.  0.1 l0 corrects a 20 % density error in one step; a healthy flow needs
@@ -168,6 +172,7 @@ class ISPHSolver:
         self.step_count = 0
         self.last_accel = prm.g
         self.last_vmax = None        # largest fluid speed, from the last corrector
+        self.last_pmax = None        # largest fluid pressure, from the last corrector
         self.removed_total = 0
         write_pending_values()     # every component's constants, after all fields are made
         self.load(ps)
@@ -202,6 +207,7 @@ class ISPHSolver:
                     alive=self.alive.to_numpy(), t=np.float64(self.t),
                     step_count=np.int64(self.step_count), last_accel=np.float64(self.last_accel),
                     last_vmax=np.float64(np.nan if self.last_vmax is None else self.last_vmax),
+                    last_pmax=np.float64(np.nan if self.last_pmax is None else self.last_pmax),
                     removed_total=np.int64(self.removed_total), n=np.int64(self.N),
                     scene_index=self.cell_order.scene_index.astype(np.int64),
                     last_sort_step=np.int64(self.cell_order.last_sort_step),
@@ -244,6 +250,8 @@ class ISPHSolver:
         self.predictor.last_nu_wall = float(ck.get("last_nu_wall", 0.0))
         lv = float(ck["last_vmax"])
         self.last_vmax = None if math.isnan(lv) else lv
+        lp = float(ck.get("last_pmax", np.nan))     # older checkpoints: estimated again
+        self.last_pmax = None if math.isnan(lp) else lp
         self.removed_total = int(ck["removed_total"])
 
     # ------------------------------------------------------------------ the parts of the step
@@ -337,6 +345,7 @@ class ISPHSolver:
             self._damp_fluid_velocity(0.0)
             self.t, self.step_count = 0.0, 0
             self.last_vmax, self.last_accel = None, self.params.g
+            self.last_pmax = None
             self.sorting = True
         return {"duration_s": duration, "steps": steps, "last_max_speed": last_speed}
 
@@ -348,15 +357,37 @@ class ISPHSolver:
             self.last_vmax = float(self.corrector.max_speed[None])
         return self.last_vmax
 
+    def _largest_pressure(self) -> float:
+        """The largest fluid pressure of the last corrector; before the first step, the larger
+        of the particle set's and the hydrostatic pressure over the fluid's height."""
+        if self.last_pmax is None:
+            fl = (self.kind.to_numpy() == FLUID) & (self.alive.to_numpy() == 1)
+            if fl.any():
+                y = self.x.to_numpy()[fl, 1]
+                p = self.p.to_numpy()[fl]
+                self.last_pmax = max(float(p.max()),
+                                     self.params.rho0 * self.params.g * float(y.max() - y.min()))
+            else:
+                self.last_pmax = 0.0
+        return self.last_pmax
+
     def stable_dt(self) -> float:
-        """Eq. 20 with a force criterion, a free-surface criterion and a largest step:
-        min(courant l0/V_max, viscous_coef l0^2/(nu + nu_t,max), force_coef sqrt(h/|a|max),
-        surface_coef sqrt(l0/g), dt_max)."""
+        """Eq. 20 with a force criterion, a pressure criterion, a free-surface criterion and a
+        largest step: min(courant l0/V_max, viscous_coef l0^2/(nu + nu_t,max),
+        force_coef sqrt(h/|a|max), pressure_coef l0/sqrt(p_max/rho0), surface_coef sqrt(l0/g),
+        dt_max)."""
         prm = self.params
         vmax = self._largest_speed()
         cands = [prm.dt_max]
         if vmax > 0:
             cands.append(prm.courant * self.dx / vmax)
+        pmax = self._largest_pressure()
+        if pmax > 0:
+            # the bed row's stability under deep water (a Courant number on the speed
+            # sqrt(p/rho0) = sqrt(g H) of the hydrostatic pressure): measured on the tank at
+            # rest, 0.4 m deep: it blew up at dt = 1.0 l0/sqrt(gH) at l0 = 0.004, 0.01 (and
+            # 1.6 m deep at 0.02), and held at 0.5-0.7 (docs/notes/2026-12-24g_...)
+            cands.append(prm.pressure_coef * self.dx / math.sqrt(pmax / prm.rho0))
         nu = prm.nu + self.predictor.last_nu_t     # with turbulence: the last step's largest nu + nu_t
         if nu > 0:
             cands.append(prm.viscous_coef * self.dx ** 2 / nu)
@@ -378,15 +409,20 @@ class ISPHSolver:
         return min(cands)
 
     COURANT_LIMIT = 0.5     # the largest Courant number any step may take (the setting's cap)
+    PRESSURE_LIMIT = 0.7    # the pressure bound's largest coefficient measured to hold (1.0 blew up)
 
     def dt_limit(self) -> float:
         """The largest step the scheme stands, whatever the settings: eq. 20 with the largest
-        coefficients allowed (Courant 0.5, viscous 0.5) and the force criterion."""
+        coefficients allowed (Courant 0.5, viscous 0.5), the force criterion and the pressure
+        bound at 0.7."""
         prm = self.params
         vmax = self._largest_speed()
         cands = [math.inf]
         if vmax > 0:
             cands.append(self.COURANT_LIMIT * self.dx / vmax)
+        pmax = self._largest_pressure()
+        if pmax > 0:
+            cands.append(self.PRESSURE_LIMIT * self.dx / math.sqrt(pmax / prm.rho0))
         nu = prm.nu + self.predictor.last_nu_t
         if nu > 0:
             cands.append(0.5 * self.dx ** 2 / nu)
@@ -459,6 +495,7 @@ class ISPHSolver:
                 self.grid.drop_departed()
         self.last_accel = float(self.predictor.max_acc[None])
         self.last_vmax = vmax
+        self.last_pmax = float(self.corrector.max_pressure[None])
         self.t += dt
         self.step_count += 1
         cor = self.corrector

@@ -276,3 +276,50 @@ def test_thin_pool_layer(tmp_path, pool_level, layers):
     before = pr["front"] < s["sill_toe"]
     assert before.sum() > 5
     assert pr["pool_flat_max_speed"][before].max() < 0.1
+
+
+def _tank_dt(depth, dx=0.04, **over):
+    from kernels.runtime import init_taichi
+    from kernels.solver import ISPHSolver, SolverParams
+    sc = get_scene("hydrostatic")
+    s = sc.resolve({"dx": dx, "depth": depth, "tank_height": depth + 0.2})
+    init_taichi(arch="cpu", precision="f64")
+    sol = ISPHSolver(sc.create_particles(s), SolverParams(h_over_dx=s["h_over_dx"], **over))
+    return sol, s
+
+
+def test_pressure_bound_sets_the_step_under_deep_water():
+    """dt <= pressure_coef l0 / sqrt(p_max / rho0) (kernels/solver.py, stable_dt): under 1.6 m
+    of water it is the step (before the first step p_max is the hydrostatic pressure over
+    the fluid's height), under 0.4 m the largest step is; it moves with the depth, not with
+    sqrt(l0/g) as the free-surface bound does."""
+    sol, s = _tank_dt(1.6)
+    prm = sol.params
+    x, kind = sol.x.to_numpy(), sol.kind.to_numpy()
+    y = x[kind == FLUID, 1]
+    p_max = prm.rho0 * G * (y.max() - y.min())
+    assert sol.stable_dt() == pytest.approx(prm.pressure_coef * s["dx"] / math.sqrt(p_max / prm.rho0),
+                                            rel=1e-12)
+    assert sol.stable_dt() < 0.8 * prm.dt_max
+    sol.last_pmax = 4.0 * p_max                    # an impact: four times that pressure
+    assert sol.stable_dt() == pytest.approx(0.5 * prm.pressure_coef * s["dx"] /
+                                            math.sqrt(p_max / prm.rho0), rel=1e-12)
+    shallow, _ = _tank_dt(0.4)
+    assert shallow.stable_dt() == shallow.params.dt_max
+
+
+@pytest.mark.slow
+def test_deep_tank_holds_at_the_pressure_bound(tmp_path):
+    """1.6 m of water at rest, dx 0.02 (6,400 particles), 4 s at the defaults: the step is the
+    pressure bound's (0.5 l0/sqrt(g H) = 2.5 ms).  At twice that step (5 ms, the largest step
+    of the defaults, with the bound off) the bed row oscillates and the run blew up at 0.97 s
+    (89.7 m/s); at 0.7 of it (3.5 ms) it held 10 s under 0.021 m/s after the start
+    (docs/notes/2026-12-24g_pressure_step_bound.md)."""
+    sc, s, summary, rd = run(tmp_path, "hydrostatic", threads=1, t_end=4.0, output_interval=2.0,
+                             depth=1.6, tank_height=2.0)
+    vmax = assert_stable(sc, s, summary, rd, s["depth"])
+    dt = rd.log["dt"]
+    assert np.median(dt) == pytest.approx(0.5 * s["dx"] / math.sqrt(G * (s["depth"] - s["dx"])),
+                                          rel=0.02)
+    t, v = rd.log["t"], rd.log["max_speed"]
+    assert v[t > 1.0].max() < 0.02 * math.sqrt(G * s["depth"]), v[t > 1.0].max()   # 0.079 m/s
