@@ -278,7 +278,7 @@ def test_thin_pool_layer(tmp_path, pool_level, layers):
     assert pr["pool_flat_max_speed"][before].max() < 0.1
 
 
-def _tank_dt(depth, dx=0.04, **over):
+def _tank_dt(depth, dx=0.02, **over):
     from kernels.runtime import init_taichi
     from kernels.solver import ISPHSolver, SolverParams
     sc = get_scene("hydrostatic")
