@@ -399,12 +399,10 @@ class ISPHSolver:
         if self.last_accel > 0:
             cands.append(prm.force_coef * math.sqrt(self.h_val / self.last_accel))
         if prm.surface_coef > 0 and prm.g > 0:
-            # measured on the tank at rest (dx = 0.02 unless said): dt = 0.099 sqrt(l0/g)
-            # (dx = 0.004) threw surface particles at 3.7 m/s within 0.05 s; at 0.044 the
-            # surface layer's kinetic energy grew 50-fold between 3 s and 5 s (0.4 m/s); at
-            # 0.03 it began to grow after 7 s; at 0.02 four 10-12 s runs of five held, one
-            # broke up at 9-10 s: a smaller step delays the surface layer's break-up but does
-            # not remove it (0.015 broke up at 8 s).  The force criterion allowed 0.12 sqrt(l0/g).
+            # the paper scheme's (0.02; off by default).  Measured on the tank at rest with
+            # the paper's full surface gradient (dx = 0.02): at 0.044 the surface layer's
+            # kinetic energy grew 50-fold between 3 s and 5 s (0.4 m/s); at 0.03 it began to
+            # grow after 7 s; at 0.02 four 10-12 s runs of five held, one broke up at 9-10 s.
             cands.append(prm.surface_coef * math.sqrt(self.dx / prm.g))
         return min(cands)
 
