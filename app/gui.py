@@ -83,6 +83,7 @@ def reset_solver(solver, ps):
     solver.removed_total = 0
     solver.last_vmax = None
     solver.last_pmax = None
+    solver.last_dt = None
     solver.last_accel = solver.params.g
 
 

@@ -80,6 +80,10 @@ _CONSTANTS = [
     # last step: the bed row under deep water oscillates and blows up at 1.0 (measured on the
     # tank at rest, docs/notes/2026-12-24g_pressure_step_bound.md); 0.7 held
     ("pressure_coef", float, 0.5),
+    # the adaptive step grows by at most this factor from one step to the next: the dam
+    # break's second step, 1.7 times its first, rang the bed row (its local noise 0.0117 ->
+    # 0.0135 rho0 g H; 0.0117 with the cap; docs/notes/2026-12-24g_pressure_step_bound.md)
+    ("dt_growth", float, 1.2),
     ("wall_contact", float, 0.75),    # in l0: closing speed removed within this of a wall
     # the position correction: the most the error's displacement moves a particle in one
     # step, in l0.  0.1 l0 corrects a 20 % density error in one step; a healthy flow needs
@@ -173,6 +177,7 @@ class ISPHSolver:
         self.last_accel = prm.g
         self.last_vmax = None        # largest fluid speed, from the last corrector
         self.last_pmax = None        # largest fluid pressure, from the last corrector
+        self.last_dt = None          # the last step's length (the step's growth cap)
         self.removed_total = 0
         write_pending_values()     # every component's constants, after all fields are made
         self.load(ps)
@@ -208,6 +213,7 @@ class ISPHSolver:
                     step_count=np.int64(self.step_count), last_accel=np.float64(self.last_accel),
                     last_vmax=np.float64(np.nan if self.last_vmax is None else self.last_vmax),
                     last_pmax=np.float64(np.nan if self.last_pmax is None else self.last_pmax),
+                    last_dt=np.float64(np.nan if self.last_dt is None else self.last_dt),
                     removed_total=np.int64(self.removed_total), n=np.int64(self.N),
                     scene_index=self.cell_order.scene_index.astype(np.int64),
                     last_sort_step=np.int64(self.cell_order.last_sort_step),
@@ -252,6 +258,8 @@ class ISPHSolver:
         self.last_vmax = None if math.isnan(lv) else lv
         lp = float(ck.get("last_pmax", np.nan))     # older checkpoints: estimated again
         self.last_pmax = None if math.isnan(lp) else lp
+        ld = float(ck.get("last_dt", np.nan))        # older checkpoints: no cap on the first
+        self.last_dt = None if math.isnan(ld) else ld
         self.removed_total = int(ck["removed_total"])
 
     # ------------------------------------------------------------------ the parts of the step
@@ -346,6 +354,7 @@ class ISPHSolver:
             self.t, self.step_count = 0.0, 0
             self.last_vmax, self.last_accel = None, self.params.g
             self.last_pmax = None
+            self.last_dt = None
             self.sorting = True
         return {"duration_s": duration, "steps": steps, "last_max_speed": last_speed}
 
@@ -375,7 +384,7 @@ class ISPHSolver:
         """Eq. 20 with a force criterion, a pressure criterion, a free-surface criterion and a
         largest step: min(courant l0/V_max, viscous_coef l0^2/(nu + nu_t,max),
         force_coef sqrt(h/|a|max), pressure_coef l0/sqrt(p_max/rho0), surface_coef sqrt(l0/g),
-        dt_max)."""
+        dt_max, dt_growth dt_last)."""
         prm = self.params
         vmax = self._largest_speed()
         cands = [prm.dt_max]
@@ -404,6 +413,8 @@ class ISPHSolver:
             # kinetic energy grew 50-fold between 3 s and 5 s (0.4 m/s); at 0.03 it began to
             # grow after 7 s; at 0.02 four 10-12 s runs of five held, one broke up at 9-10 s.
             cands.append(prm.surface_coef * math.sqrt(self.dx / prm.g))
+        if prm.dt_growth > 0 and self.last_dt is not None:
+            cands.append(prm.dt_growth * self.last_dt)
         return min(cands)
 
     COURANT_LIMIT = 0.5     # the largest Courant number any step may take (the setting's cap)
@@ -495,6 +506,7 @@ class ISPHSolver:
         self.last_vmax = vmax
         self.last_pmax = float(self.corrector.max_pressure[None])
         self.t += dt
+        self.last_dt = dt
         self.step_count += 1
         cor = self.corrector
         return StepInfo(step=self.step_count, t=self.t, dt=dt, cg_iterations=it,

@@ -306,6 +306,9 @@ def test_pressure_bound_sets_the_step_under_deep_water():
                                             math.sqrt(p_max / prm.rho0), rel=1e-12)
     shallow, _ = _tank_dt(0.4)
     assert shallow.stable_dt() == shallow.params.dt_max
+    # the step grows by at most dt_growth (1.2) a step
+    shallow.last_dt = 1e-4
+    assert shallow.stable_dt() == pytest.approx(shallow.params.dt_growth * 1e-4, rel=1e-12)
 
 
 @pytest.mark.slow
