@@ -81,10 +81,7 @@ def reset_solver(solver, ps):
     solver.t = 0.0
     solver.step_count = 0
     solver.removed_total = 0
-    solver.last_vmax = None
-    solver.last_pmax = None
-    solver.last_dt = None
-    solver.last_accel = solver.params.g
+    solver.reset_step_memory()
 
 
 class GuiApp:

@@ -174,10 +174,7 @@ class ISPHSolver:
 
         self.t = 0.0
         self.step_count = 0
-        self.last_accel = prm.g
-        self.last_vmax = None        # largest fluid speed, from the last corrector
-        self.last_pmax = None        # largest fluid pressure, from the last corrector
-        self.last_dt = None          # the last step's length (the step's growth cap)
+        self.reset_step_memory()
         self.removed_total = 0
         write_pending_values()     # every component's constants, after all fields are made
         self.load(ps)
@@ -352,9 +349,7 @@ class ISPHSolver:
             self.p.from_numpy(p)
             self._damp_fluid_velocity(0.0)
             self.t, self.step_count = 0.0, 0
-            self.last_vmax, self.last_accel = None, self.params.g
-            self.last_pmax = None
-            self.last_dt = None
+            self.reset_step_memory()
             self.sorting = True
         return {"duration_s": duration, "steps": steps, "last_max_speed": last_speed}
 
@@ -365,6 +360,18 @@ class ISPHSolver:
             self._fluid_stats()
             self.last_vmax = float(self.corrector.max_speed[None])
         return self.last_vmax
+
+    def reset_step_memory(self):
+        """Forget what the adaptive step remembers of the last step (a run's start)."""
+        self.last_accel = self.params.g
+        self.last_vmax = None        # largest fluid speed, from the last corrector
+        self.last_pmax = None        # largest fluid pressure, from the last corrector
+        self.last_dt = None          # the last step's length (the step's growth cap)
+
+    def _pressure_time(self) -> float:
+        """l0 / sqrt(p_max / rho0), the time the pressure bound scales (inf without pressure)."""
+        pmax = self._largest_pressure()
+        return self.dx / math.sqrt(pmax / self.params.rho0) if pmax > 0 else math.inf
 
     def _largest_pressure(self) -> float:
         """The largest fluid pressure of the last corrector; before the first step, the larger
@@ -390,13 +397,11 @@ class ISPHSolver:
         cands = [prm.dt_max]
         if vmax > 0:
             cands.append(prm.courant * self.dx / vmax)
-        pmax = self._largest_pressure()
-        if pmax > 0:
-            # the bed row's stability under deep water (a Courant number on the speed
-            # sqrt(p/rho0) = sqrt(g H) of the hydrostatic pressure): measured on the tank at
-            # rest, 0.4 m deep: it blew up at dt = 1.0 l0/sqrt(gH) at l0 = 0.004, 0.01 (and
-            # 1.6 m deep at 0.02), and held at 0.5-0.7 (docs/notes/2026-12-24g_...)
-            cands.append(prm.pressure_coef * self.dx / math.sqrt(pmax / prm.rho0))
+        # the bed row's stability under deep water (a Courant number on the speed
+        # sqrt(p/rho0) = sqrt(g H) of the hydrostatic pressure): measured on the tank at
+        # rest, 0.4 m deep: it blew up at dt = 1.0 l0/sqrt(gH) at l0 = 0.004, 0.01 (and
+        # 1.6 m deep at 0.02), and held at 0.5-0.7 (docs/notes/2026-12-24g_...)
+        cands.append(prm.pressure_coef * self._pressure_time())
         nu = prm.nu + self.predictor.last_nu_t     # with turbulence: the last step's largest nu + nu_t
         if nu > 0:
             cands.append(prm.viscous_coef * self.dx ** 2 / nu)
@@ -429,9 +434,7 @@ class ISPHSolver:
         cands = [math.inf]
         if vmax > 0:
             cands.append(self.COURANT_LIMIT * self.dx / vmax)
-        pmax = self._largest_pressure()
-        if pmax > 0:
-            cands.append(self.PRESSURE_LIMIT * self.dx / math.sqrt(pmax / prm.rho0))
+        cands.append(self.PRESSURE_LIMIT * self._pressure_time())
         nu = prm.nu + self.predictor.last_nu_t
         if nu > 0:
             cands.append(0.5 * self.dx ** 2 / nu)

@@ -278,13 +278,13 @@ def test_thin_pool_layer(tmp_path, pool_level, layers):
     assert pr["pool_flat_max_speed"][before].max() < 0.1
 
 
-def _tank_dt(depth, dx=0.02, **over):
+def _tank_dt(depth, dx=0.02):
     from kernels.runtime import init_taichi
     from kernels.solver import ISPHSolver, SolverParams
     sc = get_scene("hydrostatic")
     s = sc.resolve({"dx": dx, "depth": depth, "tank_height": depth + 0.2})
     init_taichi(arch="cpu", precision="f64")
-    sol = ISPHSolver(sc.create_particles(s), SolverParams(h_over_dx=s["h_over_dx"], **over))
+    sol = ISPHSolver(sc.create_particles(s), SolverParams(h_over_dx=s["h_over_dx"]))
     return sol, s
 
 
@@ -320,7 +320,7 @@ def test_deep_tank_holds_at_the_pressure_bound(tmp_path):
     (docs/notes/2026-12-24g_pressure_step_bound.md)."""
     sc, s, summary, rd = run(tmp_path, "hydrostatic", threads=1, t_end=4.0, output_interval=2.0,
                              depth=1.6, tank_height=2.0)
-    vmax = assert_stable(sc, s, summary, rd, s["depth"])
+    assert_stable(sc, s, summary, rd, s["depth"])
     dt = rd.log["dt"]
     assert np.median(dt) == pytest.approx(0.5 * s["dx"] / math.sqrt(G * (s["depth"] - s["dx"])),
                                           rel=0.02)
