@@ -289,6 +289,42 @@ def test_default_scheme_keeps_the_dam_break_pressure_clean_at_the_papers_step(tm
                            error_cg_tol=0.0)
 
 
+@pytest.mark.slow
+def test_papers_step_pressure_does_not_ring_between_snapshots(tmp_path):
+    # Bound: the run of the test above (error_cg_tol 0) to t = 0.13 s, written at every step
+    # (output_interval 1e-4 s, below its 0.2 ms step), every step's tension share and least
+    # pressure read from its snapshot: what falls between the 5-ms snapshots.  Measured at
+    # 6b35ad3 (2026-12-25): 6 of 512 steps above 0.5 % tension, isolated one-step spikes of
+    # up to 16.5 %, the least pressure -0.50 rho0 g H.  The smoothed surface test of 39f200c
+    # rang there with a two-step period: 35 steps above 0.5 %, up to 63 %, down to -1.9
+    # rho0 g H (the 5-ms snapshots saw 2.9 %; docs/notes/2026-12-25_sill_friction_swe_reference.md).
+    # Bounds with a margin over main.
+    from app.pressure_field import field_quality
+    from app.runner import run_scene
+    from scenes import get_scene
+    sc = get_scene("dambreak")
+    s = sc.resolve({"t_end": 0.13, "output_interval": 1e-4, "courant": 0.1,
+                    "surface_coef": 0.02, "dt_max": 0.002, "error_cg_tol": 0.0})
+    out = str(tmp_path / "dam")
+    summary = run_scene(sc, s, out, force=True, quiet=True, threads=1, make_report=False)
+    snaps = sorted(os.listdir(os.path.join(out, "snapshots")))
+    assert len(snaps) >= summary["steps"]                    # one snapshot a step
+    import json
+    scale = json.load(open(os.path.join(out, "summary.json")))["pressure_field"]["pressure_scale_pa"]
+    share, least = [], []
+    for f in snaps:
+        d = dict(np.load(os.path.join(out, "snapshots", f)))
+        st = {"x": np.column_stack([d["x"], d["y"]]), "p": d["p"], "kind": d["kind"],
+              "alive": d["alive"], "free_surface": d["free_surface"]}
+        q = field_quality(st, s["dx"], scale)
+        share.append(q["tension_share"])
+        least.append(q["min_p"])
+    share, least = np.array(share), np.array(least)
+    assert np.sum(share > 0.005) <= 12, np.flatnonzero(share > 0.005)
+    assert share.max() <= 0.3, (share.max(), int(np.argmax(share)))
+    assert least.min() >= -1.0, (least.min(), int(np.argmin(least)))
+
+
 def test_default_dam_break_pressure_is_clean(tmp_path):
     # Bound: the dam break at its defaults (the hump's scheme: the position correction at
     # Courant 0.4, dt <= 0.1 sqrt(l0/g) and 0.004 s, the error's solve to 1e-2, its
