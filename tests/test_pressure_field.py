@@ -299,27 +299,22 @@ def test_papers_step_pressure_does_not_ring_between_snapshots(tmp_path):
     # rang there with a two-step period: 35 steps above 0.5 %, up to 63 %, down to -1.9
     # rho0 g H (the 5-ms snapshots saw 2.9 %; docs/notes/2026-12-25_sill_friction_swe_reference.md).
     # Bounds with a margin over main.
+    import json
     from app.pressure_field import field_quality
-    from app.runner import run_scene
+    from app.runner import load_snapshot, run_scene
     from scenes import get_scene
     sc = get_scene("dambreak")
     s = sc.resolve({"t_end": 0.13, "output_interval": 1e-4, "courant": 0.1,
                     "surface_coef": 0.02, "dt_max": 0.002, "error_cg_tol": 0.0})
     out = str(tmp_path / "dam")
     summary = run_scene(sc, s, out, force=True, quiet=True, threads=1, make_report=False)
-    snaps = sorted(os.listdir(os.path.join(out, "snapshots")))
+    snap_dir = os.path.join(out, "snapshots")
+    snaps = sorted(f for f in os.listdir(snap_dir) if f.endswith(".npz"))
     assert len(snaps) >= summary["steps"]                    # one snapshot a step
-    import json
     scale = json.load(open(os.path.join(out, "summary.json")))["pressure_field"]["pressure_scale_pa"]
-    share, least = [], []
-    for f in snaps:
-        d = dict(np.load(os.path.join(out, "snapshots", f)))
-        st = {"x": np.column_stack([d["x"], d["y"]]), "p": d["p"], "kind": d["kind"],
-              "alive": d["alive"], "free_surface": d["free_surface"]}
-        q = field_quality(st, s["dx"], scale)
-        share.append(q["tension_share"])
-        least.append(q["min_p"])
-    share, least = np.array(share), np.array(least)
+    q = [field_quality(load_snapshot(os.path.join(snap_dir, f)), s["dx"], scale) for f in snaps]
+    share = np.array([v["tension_share"] for v in q])
+    least = np.array([v["min_p"] for v in q])
     assert np.sum(share > 0.005) <= 12, np.flatnonzero(share > 0.005)
     assert share.max() <= 0.3, (share.max(), int(np.argmax(share)))
     assert least.min() >= -1.0, (least.min(), int(np.argmin(least)))
