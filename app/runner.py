@@ -22,7 +22,7 @@ from app.simulation import BlowUp, IterationInterval, Simulation, TimeInterval, 
 from kernels.particles import FLUID
 
 LOG_COLUMNS = ["step", "t", "dt", "cg_iterations", "cg_residual", "cg_converged", "n_fluid",
-               "n_free_surface", "max_speed", "kinetic_energy", "wall_s", "removed", "removed_mass"]
+               "n_free_surface", "max_speed", "kinetic_energy", "wall_s", "removed", "removed_mass", "n_parted"]
 INCOMPLETE = "INCOMPLETE"
 CHECKPOINT = "checkpoint.npz"
 
@@ -352,7 +352,7 @@ class SceneRun:
             cg_residual=i.cg_residual, cg_converged=int(i.cg_converged), n_fluid=i.n_fluid,
             n_free_surface=i.n_free_surface, max_speed=i.max_speed,
             kinetic_energy=i.kinetic_energy, wall_s=sim.wall_time, removed=solver.removed_total,
-            removed_mass=solver.removed_total * solver.mass_val))
+            removed_mass=solver.removed_total * solver.mass_val, n_parted=i.n_parted))
 
     def add_timings(self, sim):
         if sim.last_info:

@@ -4,6 +4,17 @@ A fluid particle is free surface (Dirichlet p = 0) where its predicted density r
 beta rho0 (the paper's test, beta = 0.97).  A wall particle carries an unknown while fluid lies within 2h of
 it and its own density shows no cut support (a wall at the waterline is free surface too).
 
+The support test (surface_test "support", the isph scheme): a light particle whose kernel
+support is whole is water that the step left a few per cent light, not a surface, and keeps
+its unknown (fluid) or stays wet (wall): |grad C| h < SUPPORT_GRADIENT_MAX, grad C =
+sum_j V_j grad_i W_ij over every alive neighbour (the lattice's surface row has 0.56, the row
+below it 0.034), and rho* >= SUPPORT_DENSITY_FLOOR rho0 (a lone particle's grad C vanishes
+too).  The density test alone marks such water as Dirichlet points that jump about inside
+the water from step to step: the far wall's pressure in Lobovsky's dam break jumped by 0.42
+rho g H RMS (docs/notes/2026-12-24f_wall_law_and_surface_test.md).  Water so unmarked can
+be pulled into tension by the solve; the bound p >= 0 (the no_tension choice) gives it
+p = 0 where it would be (kernels/linear_solver.py, solve_bounded).
+
 The Dirichlet value of a free-surface particle (`free_surface_pressure`): "zero" (the paper)
 puts p = 0 at the particle's centre, half a spacing inside the water, which under-presses a
 tank at rest by rho0 g dx/2 everywhere; "extrapolated" puts p = 0 where the water ends, a
@@ -26,6 +37,12 @@ from .state import ParticleState, scalar_field
 
 w_cubic, dwdr_cubic = make_taichi_kernel_funcs()
 
+# the support test's bounds (measured on Lobovsky's far wall at H/50, the jumps at s1 with
+# the density test 0.42 rho g H: |grad C| h below 0.1 / 0.2 / 0.3 gave 0.17 / 0.075 / 0.089;
+# the floor 0.85 in place of 0.9 gave 0.081; docs/notes/2026-12-24f_wall_law_and_surface_test.md)
+SUPPORT_GRADIENT_MAX = 0.2
+SUPPORT_DENSITY_FLOOR = 0.9
+
 
 @ti.data_oriented
 class FreeSurface:
@@ -47,6 +64,7 @@ class FreeSurface:
         self.extrapolate = 1 if prm.free_surface_pressure == "extrapolated" else 0
         self.gravity, self.dx_f = state.gravity, state.dx_f
         self.p_known = state.p_known
+        self.support_test = 1 if prm.surface_test == "support" else 0
 
     def dirichlet_values(self):
         """The pressure of the free-surface particles (after classify); nothing to do for
@@ -55,11 +73,9 @@ class FreeSurface:
             self._extrapolated_surface_pressure()
 
     @ti.func
-    def surface_normal(self, i):
-        """n_i = -grad C / |grad C|, grad C = sum_j V_j grad_i W_ij over every alive neighbour
-        within 2h at r* (wall and dummy particles fill the support like water); 0 where
-        grad C vanishes.  The Dirichlet value's normal here, and the corrector's for
-        surface_pressure_gradient "normal"."""
+    def support_gradient(self, i):
+        """grad C = sum_j V_j grad_i W_ij over every alive neighbour within 2h at r* (wall and
+        dummy particles fill the support like water): 0 in a whole support."""
         h = self.h[None]
         vol = self.mass[None] / self.rho0[None]
         gc = ti.Vector([0.0, 0.0])
@@ -69,6 +85,27 @@ class FreeSurface:
             r = rij.norm()
             if r < 2.0 * h and r > 0.0 and self.alive[j] == 1:
                 gc += vol * dwdr_cubic(r, h) / r * rij
+        return gc
+
+    @ti.func
+    def light(self, i) -> ti.i32:
+        """rho* < beta rho0 and, with the support test, a support that is not whole."""
+        res = 0
+        if self.rho_star[i] < self.beta[None] * self.rho0[None]:
+            res = 1
+            if ti.static(self.support_test):
+                if self.support_gradient(i).norm() * self.h[None] < SUPPORT_GRADIENT_MAX and \
+                        self.rho_star[i] >= SUPPORT_DENSITY_FLOOR * self.rho0[None]:
+                    res = 0
+        return res
+
+    @ti.func
+    def surface_normal(self, i):
+        """n_i = -grad C / |grad C|, grad C = sum_j V_j grad_i W_ij over every alive neighbour
+        within 2h at r* (wall and dummy particles fill the support like water); 0 where
+        grad C vanishes.  The Dirichlet value's normal here, and the corrector's for
+        surface_pressure_gradient "normal"."""
+        gc = self.support_gradient(i)
         n = ti.Vector([0.0, 0.0])
         if gc.norm() > 0.0:
             n = -gc / gc.norm()
@@ -113,9 +150,10 @@ class FreeSurface:
 
     @ti.kernel
     def classify(self):
-        """Free surface: fluid with rho* < beta rho0 (p = 0, Dirichlet).  A wall particle
-        carries an unknown while a non-free-surface fluid particle is within 2h of it and its
-        own density is not below beta rho0."""
+        """Free surface: fluid with rho* < beta rho0 (p = 0, Dirichlet), with the support test
+        only where its support is not whole (`light`).  A wall particle carries an unknown
+        while a non-free-surface fluid particle is within 2h of it and it is not light
+        itself."""
         h = self.h[None]
         self.n_fs[None] = 0
         for iq in range(self.N):
@@ -123,7 +161,7 @@ class FreeSurface:
             self.unknown[i] = 0
             self.free_surface[i] = 0
             if self.alive[i] == 1 and self.kind[i] == FLUID:
-                if self.rho_star[i] < self.beta[None] * self.rho0[None]:
+                if self.light(i) == 1:
                     self.free_surface[i] = 1
                     self.n_fs[None] += 1
                 else:
@@ -140,6 +178,6 @@ class FreeSurface:
                             wet = 1
                 # a wall particle at the waterline has a density deficit like a free-surface
                 # particle (fluid missing from its support): it is free surface too
-                if self.rho_star[i] < self.beta[None] * self.rho0[None]:
+                if self.light(i) == 1:
                     wet = 0
                 self.unknown[i] = wet

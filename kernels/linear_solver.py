@@ -14,6 +14,14 @@ solved side by side as two lanes of one CG: every vector holds both lanes, so ea
 the rows serves both, and each lane keeps its own scalars, tolerance and stopping test (a
 lane that has stopped takes steps of length 0).  Each lane's arithmetic is that of a CG on
 its right-hand side alone.
+
+`solve_bounded` adds the bound p >= 0 on the fluid rows of the first lane (the no_tension
+choice): the complementarity problem p >= 0, w = A p - b >= 0, p w = 0, solved by the
+primal-dual active set method (Hintermueller, Ito & Kunisch 2002, SIAM J. Optim. 13, 865) around
+the CG: rows in the active set (`clamp`) hold p = 0 (their residual, direction and product are
+0 in the first lane, the matrix and the preconditioner are the unbounded ones, restricted), a
+free row whose p comes out below 0 joins it, an active row whose w comes out below 0 leaves it,
+until the set stays the same.
 """
 
 import math
@@ -23,7 +31,7 @@ import taichi as ti
 
 from .multigrid import CellMultigrid
 from .neighbours import NeighbourGrid
-from .particles import DUMMY
+from .particles import DUMMY, FLUID
 from .ppe import PressurePoisson
 from .state import ParticleState, scalar_field
 
@@ -60,12 +68,15 @@ class ConjugateGradient:
         self.cg_done = ti.Vector.field(lanes, ti.i32, shape=())
         self.cg_idle = ti.field(ti.i32, shape=())     # 1 once every lane has stopped
         self.cg_cap = ti.field(ti.i32, shape=())
+        # the first lane's active set of the bound p >= 0 (solve_bounded): 1 holds p = 0
+        self.clamp = ti.field(ti.i32, shape=n)
+        self.n_clamped = ti.field(ti.i32, shape=())
         self.cg_batch = batch    # CG iterations per kernel launch
         self.multigrid = None
         if preconditioner == "multigrid":
             if grid is None:
                 raise ValueError("cg_preconditioner 'multigrid' needs the neighbour grid")
-            self.multigrid = CellMultigrid(state, ppe, grid, lanes=lanes)
+            self.multigrid = CellMultigrid(state, ppe, grid, lanes=lanes, clamp=self.clamp)
             self.cg_batch = 2    # an iteration with its V-cycle is ~12 loops
 
     @ti.kernel
@@ -104,12 +115,17 @@ class ConjugateGradient:
             if self.unknown[i] == 0:
                 self.cg_x[i] = self._lanes_of(self.p_known[i], self.p_known[i])
             else:
-                self.cg_x[i] = self._lanes_of(self.p[i], self.p_err[i])
+                x = self._lanes_of(self.p[i], self.p_err[i])
+                if self.clamp[i] == 1:
+                    x[0] = 0.0
+                self.cg_x[i] = x
         self.cg_bb[None] = ti.Vector.zero(ti.f64, self.lanes)
         for iq in range(self.N):
             i = self.order[iq]
             if self.unknown[i] == 1:
                 b = self._rhs(i)
+                if self.clamp[i] == 1:
+                    b[0] = 0.0
                 self.cg_bb[None] += ti.cast(b * b, ti.f64)
         for iq in range(self.N):
             i = self.order[iq]
@@ -128,6 +144,8 @@ class ConjugateGradient:
             i = self.order[iq]
             if self.unknown[i] == 1:
                 w = self.row_apply(i, self.cg_u)
+                if self.clamp[i] == 1:
+                    w[0] = 0.0
                 self.cg_q[i] = w
                 self.cg_rr[None] += ti.cast(self.cg_r[i] * self.cg_u[i], ti.f64)
                 self.cg_dq[None] += ti.cast(w * self.cg_u[i], ti.f64)
@@ -181,6 +199,8 @@ class ConjugateGradient:
             mi = 1.0
             if self.unknown[i] == 1:
                 ri = self._rhs(i) - self.cg_q[i]
+                if self.clamp[i] == 1:
+                    ri[0] = 0.0
                 if self.jacobi[None] == 1 and self.diag[i] > 0.0:
                     mi = 1.0 / self.diag[i]
             self.minv[i] = mi
@@ -233,6 +253,8 @@ class ConjugateGradient:
                 i = self.order[iq]
                 if self.cg_idle[None] == 0 and self.unknown[i] == 1:
                     w = self.row_apply(i, self.cg_u)
+                    if self.clamp[i] == 1:
+                        w[0] = 0.0
                     self.cg_q[i] = w
                     self.cg_rr[None] += ti.cast(self.cg_r[i] * self.cg_u[i], ti.f64)
                     self.cg_dq[None] += ti.cast(w * self.cg_u[i], ti.f64)
@@ -324,6 +346,57 @@ class ConjugateGradient:
             else:
                 out.append((int(it), res, bool(res <= tols[lane])))
         return out
+
+    @ti.kernel
+    def _clear_clamp(self):
+        for i in range(self.N):
+            self.clamp[i] = 0
+        self.n_clamped[None] = 0
+
+    @ti.kernel
+    def _update_active_set(self, delta: ti.f64) -> ti.i32:
+        """One step of the active set on the fluid rows: a free row with p < 0 joins, an
+        active row with w = (A p - b) < -delta leaves (delta: the CG's own residual, so that
+        round-off does not move the set).  Returns how many rows changed; n_clamped counts
+        the active ones."""
+        changed = 0
+        self.n_clamped[None] = 0
+        for iq in range(self.N):
+            i = self.order[iq]
+            if self.unknown[i] == 1 and self.kind[i] == FLUID:
+                if self.clamp[i] == 0:
+                    if self.p[i] < 0.0:
+                        self.clamp[i] = 1
+                        changed += 1
+                else:
+                    w = self.row_apply(i, self.p) - self.rhs[i]
+                    if w < -delta:
+                        self.clamp[i] = 0
+                        changed += 1
+                self.n_clamped[None] += self.clamp[i]
+        return changed
+
+    def solve_bounded(self, tol: float, max_iter: int, err_tol: float | None = None,
+                      rounds: int = 20):
+        """solve(), then the bound p >= 0 on the first lane's fluid rows by the active set
+        (see the module's docstring), at most `rounds` further solves (each warm; the second
+        lane stops at its warm start).  Returns (the lanes of solve(), the first lane's
+        residual and convergence those of the last solve; the CG iterations the rounds
+        added; the rounds; whether the set settled)."""
+        self._clear_clamp()
+        lanes = self.solve(tol, max_iter, err_tol=err_tol)
+        bb = float(self._cg_result().to_numpy()[3, 0])
+        delta = tol * math.sqrt(max(bb, 0.0))
+        extra, n, settled = 0, 0, False
+        while n < rounds:
+            if self._update_active_set(delta) == 0:
+                settled = True
+                break
+            it, res, ok = self.solve(tol, max_iter, err_tol=1e30)[0]
+            lanes[0] = (lanes[0][0], res, ok)     # the residual of the last solve
+            extra += it
+            n += 1
+        return lanes, extra, n, settled
 
     def true_residual(self) -> float:
         """|b - A p| / |b| of the first lane, recomputed from scratch (tests)."""

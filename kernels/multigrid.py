@@ -50,8 +50,12 @@ class CellMultigrid:
 
     def __init__(self, state: ParticleState, ppe: PressurePoisson, grid: NeighbourGrid,
                  smoothing_weight: float = 0.9, correction: float = 1.5,
-                 coarse_cells: int = 64, parallel_cells: int = 16384, lanes: int = 1):
+                 coarse_cells: int = 64, parallel_cells: int = 16384, lanes: int = 1,
+                 clamp=None):
         fp = state.fp
+        # rows whose first lane is held at 0 (the CG's bound, ConjugateGradient.clamp): the
+        # cycle's result is 0 there, so that the preconditioner is P M P on the free rows
+        self.clamp = clamp if clamp is not None else ti.field(ti.i32, shape=state.N)
         # the CG's lanes (right-hand sides solved side by side): every vector of the cycle
         # holds one value a lane, the operators are shared
         self.lanes = lanes
@@ -334,6 +338,8 @@ class CellMultigrid:
                         apt -= self.csr_coef[k] * t1[self.agg[self.csr_col[k]]]
                     ui = self.z_fine[i] + th * tc + \
                         w * (rf[i] - self.az_fine[i] - th * apt) / di
+                if self.clamp[i] == 1:
+                    ui[0] = 0.0
                 uf[i] = ui
 
     @ti.kernel

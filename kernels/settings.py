@@ -165,7 +165,8 @@ def _S(kind, default, help, unit="", group="", solver=False, **kw):
 _ISPH_PARAMS = {"density_error_correction": "position", "free_surface_pressure": "extrapolated",
                 "surface_pressure_gradient": "normal", "wall_hydrostatic_flux": True,
                 "wall_gravity_flux": True, "hydrostatic_consistency": True,
-                "gradient_renormalisation": True, "fluid_contact": 0.5}
+                "gradient_renormalisation": True, "fluid_contact": 0.5,
+                "surface_test": "support", "no_tension": True}
 # the paper's free-surface treatment: p = 0 on the surface particles, their full gradient
 _PAPER_SURFACE = {"free_surface_pressure": "zero", "surface_pressure_gradient": "full"}
 
@@ -177,7 +178,9 @@ SCHEMES = {
                "normal, the wall strips' hydrostatic flux, the gravity step's compression "
                "against a wall booked to the wall, PPE rows exact for the hydrostatic pressure "
                "under the free surface, eq. 7's gradient renormalised on the lattice, "
-               "contact guards at walls and between closing surface pairs; Courant 0.4",
+               "contact guards at walls and between closing surface pairs, light water "
+               "inside full water kept an unknown (the support test) and no tension in the "
+               "water (the PPE solved with the bound p >= 0 by an active set); Courant 0.4",
         "params": dict(_ISPH_PARAMS),
         "steps": {},
     },
@@ -189,7 +192,7 @@ SCHEMES = {
         "params": {"density_error_correction": "velocity", **_PAPER_SURFACE,
                    "wall_hydrostatic_flux": False, "wall_gravity_flux": False,
                    "hydrostatic_consistency": False, "gradient_renormalisation": False,
-                   "fluid_contact": 0.0},
+                   "fluid_contact": 0.0, "surface_test": "density", "no_tension": False},
         "steps": {"courant": 0.1, "dt_max": 0.002, "surface_coef": 0.02, "error_cg_tol": 0.0},
     },
 }

@@ -70,6 +70,14 @@ _SCHEME_FIELDS = [
     # in l0: a closing pair of which one was free surface, that the predictor would bring
     # nearer than this, loses its closing velocity (kernels/contact.py; 0: off)
     ("fluid_contact", float),
+    # the free surface: "support" (rho* < beta rho0 where the kernel support is not whole:
+    # light water inside full water keeps its unknown) or "density" (rho* < beta rho0 alone,
+    # the paper) (kernels/free_surface.py)
+    ("surface_test", str),
+    # the PPE as a complementarity problem on the fluid, p >= 0 (water holds no tension, it
+    # parts): an active set of fluid rows held at p = 0 around the CG, until it settles
+    # (kernels/linear_solver.py, solve_bounded)
+    ("no_tension", bool),
 ]
 _CONSTANTS = [
     ("rho0", float, 1000.0),          # kg/m^3
@@ -92,6 +100,8 @@ _CONSTANTS = [
     ("fluid_contact_pairs", str, "surface"),   # "surface" (one of the two) or "all"
     ("wall_wet_by_surface", bool, True),  # a wall under free-surface fluid carries an unknown
     ("skin_over_dx", float, DEFAULT_SKIN_OVER_DX),  # Verlet skin of the neighbour list, in l0
+    # the most solves the bound p >= 0 adds to a step (the active set's rounds)
+    ("no_tension_rounds", int, 20),
 ]
 
 
@@ -129,6 +139,7 @@ class StepInfo:
     list_builds: int              # neighbour lists built in the step (0-2)
     timings: dict = field(default_factory=dict)
     dt_cut: bool = False          # a fixed dt was above dt_limit() and was cut to it
+    n_parted: int = 0             # fluid rows held at p = 0 by the bound p >= 0
 
 
 @ti.data_oriented
@@ -287,10 +298,18 @@ class ISPHSolver:
     def solve_pressure(self, tol: float, max_iter: int):
         """Step 5: CG on the PPE, warm-started; (iterations, relative residual, converged).
         With density_error_correction "position" also the error's solve (same matrix, its own
-        warm start, tolerance error_cg_tol): the iterations are the sum."""
+        warm start, tolerance error_cg_tol): the iterations are the sum.  With
+        no_tension the bound p >= 0's rounds follow (linear_solver.solve_bounded): their
+        iterations are added, the residual is the last solve's."""
         err_tol = self.params.error_cg_tol or tol
-        lanes = self.linear_solver.solve(tol, max_iter, err_tol=err_tol)
+        self.last_bound_rounds = 0
+        if self.params.no_tension:
+            lanes, extra, self.last_bound_rounds, _ = self.linear_solver.solve_bounded(
+                tol, max_iter, err_tol=err_tol, rounds=self.params.no_tension_rounds)
+        else:
+            lanes, extra = self.linear_solver.solve(tol, max_iter, err_tol=err_tol), 0
         it, res, ok = lanes[0]
+        it += extra
         if self.ppe.split_error:     # the error's solve ran beside it, as CG's second lane
             it2, res2, ok2 = lanes[1]
             # the residual reported is the velocity solve's, or the error solve's measured
@@ -517,4 +536,5 @@ class ISPHSolver:
                         n_fluid=int(cor.n_fluid_alive[None]) - removed_now, max_speed=vmax,
                         kinetic_energy=float(cor.kinetic[None]),
                         n_free_surface=int(self.surface.n_fs[None]), list_builds=builds,
-                        timings=tm, dt_cut=dt_cut)
+                        timings=tm, dt_cut=dt_cut,
+                        n_parted=int(self.linear_solver.n_clamped[None]) if prm.no_tension else 0)
