@@ -318,6 +318,44 @@ def test_papers_step_pressure_does_not_ring_between_snapshots(tmp_path):
     assert np.sum(share > 0.005) <= 12, np.flatnonzero(share > 0.005)
     assert share.max() <= 0.3, (share.max(), int(np.argmax(share)))
     assert least.min() >= -1.0, (least.min(), int(np.argmin(least)))
+    # with the bound p >= 0 (the isph scheme since 2026-12-25) tension cannot show; what
+    # can: the step-to-step part of p, p_n - (p_(n-1) + p_(n+1)) / 2, RMS over the water off
+    # the surface (measured 0.165 mean / 0.98 largest rho0 g H; 0.204 / 1.76 before the
+    # bound), and the share of the water the bound holds at p = 0 (log.csv's n_parted:
+    # 0.29 % a step on average, 4.1 % at most)
+    states = [load_snapshot(os.path.join(snap_dir, f)) for f in snaps]
+    ring = []
+    for a, b, c in zip(states, states[1:], states[2:]):
+        w = (b["kind"] == 0) & (b["alive"] == 1) & (b["free_surface"] == 0)
+        d = b["p"][w] - 0.5 * (a["p"][w] + c["p"][w])
+        ring.append(np.sqrt(np.mean(d ** 2)) / scale)
+    assert np.mean(ring) <= 0.19 and np.max(ring) <= 1.5, (np.mean(ring), np.max(ring))
+    from app.output import read_csv
+    log = read_csv(os.path.join(out, "log.csv"))
+    parted = np.asarray(log["n_parted"], float) / np.asarray(log["n_fluid"], float)
+    assert parted.mean() <= 0.01 and parted.max() <= 0.08, (parted.mean(), parted.max())
+
+
+@pytest.mark.slow
+def test_far_wall_pressure_is_steady_after_the_impact(tmp_path):
+    # Bound: Lobovsky et al. (2014)'s dam break at its defaults (H = 0.3 m, H/50, one thread):
+    # the four far-wall probes' RMS about their running mean (0.2 in T) over 3 <= T <= 5.5
+    # measured 0.078 / 0.081 / 0.081 / 0.077 rho g H (0.42 / 0.41 / 0.38 / 0.22 with the
+    # density test and no bound: light water inside full water marked as surface); the rise
+    # times 2.425 / 2.514 / 2.878 against the measured 2.427 / 2.532 / 2.912; sensor 1's
+    # impact peak 3.26 against the measured 2.84 (4.31 before).  Bounds with a margin
+    from app.runner import run_scene
+    from scenes import get_scene
+    sc = get_scene("lobovsky2014")
+    s = sc.resolve({})
+    summary = run_scene(sc, s, str(tmp_path / "lob"), force=True, quiet=True, threads=1,
+                        make_report=False)
+    m = summary["metrics"]
+    for k in ("s1", "s2", "s3", "s4"):
+        assert m[f"{k}_jumps_rms"] <= 0.11, (k, m[f"{k}_jumps_rms"])
+    for k in ("s1", "s3", "s4"):
+        assert abs(m[f"{k}_rise_error"]) <= 0.1, (k, m[f"{k}_rise_error"])
+    assert m["s1_peak"] <= 1.4 * m["s1_peak_measured"], m["s1_peak"]
 
 
 def test_default_dam_break_pressure_is_clean(tmp_path):
