@@ -348,24 +348,32 @@ class ConjugateGradient:
         return out
 
     @ti.kernel
+    def _largest_fluid_pressure(self) -> ti.f64:
+        m = 0.0
+        for i in range(self.N):
+            if self.unknown[i] == 1 and self.kind[i] == FLUID:
+                ti.atomic_max(m, ti.abs(ti.cast(self.p[i], ti.f64)))
+        return m
+
+    @ti.kernel
     def _clear_clamp(self):
         for i in range(self.N):
             self.clamp[i] = 0
         self.n_clamped[None] = 0
 
     @ti.kernel
-    def _update_active_set(self, delta: ti.f64) -> ti.i32:
-        """One step of the active set on the fluid rows: a free row with p < 0 joins, an
-        active row with w = (A p - b) < -delta leaves (delta: the CG's own residual, so that
-        round-off does not move the set).  Returns how many rows changed; n_clamped counts
-        the active ones."""
+    def _update_active_set(self, delta: ti.f64, eps: ti.f64) -> ti.i32:
+        """One step of the active set on the fluid rows: a free row with p < -eps joins, an
+        active row with w = (A p - b) < -delta leaves (eps and delta: what the CG's tolerance
+        leaves undecided, so that round-off does not move the set).  Returns how many rows
+        changed; n_clamped counts the active ones."""
         changed = 0
         self.n_clamped[None] = 0
         for iq in range(self.N):
             i = self.order[iq]
             if self.unknown[i] == 1 and self.kind[i] == FLUID:
                 if self.clamp[i] == 0:
-                    if self.p[i] < 0.0:
+                    if self.p[i] < -eps:
                         self.clamp[i] = 1
                         changed += 1
                 else:
@@ -387,9 +395,10 @@ class ConjugateGradient:
         lanes = self.solve(tol, max_iter, err_tol=err_tol)
         bb = float(self._cg_result().to_numpy()[3, 0])
         delta = tol * math.sqrt(max(bb, 0.0))
+        eps = tol * self._largest_fluid_pressure()
         extra, n, settled = 0, 0, False
         while n < rounds:
-            if self._update_active_set(delta) == 0:
+            if self._update_active_set(delta, eps) == 0:
                 settled = True
                 break
             it, res, ok = self.solve(tol, max_iter, err_tol=1e30)[0]

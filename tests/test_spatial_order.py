@@ -80,7 +80,11 @@ def test_sorted_run_is_the_same_flow(ti_one_thread):
     for k in range(10):
         a = plain.step()
         b = sorted_.step(a.dt)
-        assert a.cg_iterations == b.cg_iterations and a.n_free_surface == b.n_free_surface
+        # the iterations to within one: the stopping test |r| <= 1e-12 |b| can be crossed one
+        # iteration apart by round-off alone (measured 2026-12-25 at step 9: 35 and 34
+        # iterations, final residuals 8.27e-13 and 8.28e-13); the states below are the check
+        assert abs(a.cg_iterations - b.cg_iterations) <= 1 and \
+            a.n_free_surface == b.n_free_surface
     co = sorted_.cell_order
     assert co.sorts == 3 and not co.identity
     assert np.array_equal(co.scene_index[kind != FLUID], np.flatnonzero(kind != FLUID))
