@@ -6,12 +6,13 @@ it and its own density shows no cut support (a wall at the waterline is free sur
 
 The support test (surface_test "support", the isph scheme): a light particle whose kernel
 support is whole is water that the step left a few per cent light, not a surface, and keeps
-its unknown (fluid) or stays wet (a wall with no free-surface fluid within 2h: at the
-waterline most of a wall particle's support is wall, and it would pass the test while its
-water side is open to the air): |grad C| h < SUPPORT_GRADIENT_MAX, grad C =
+its unknown (fluid) or stays wet (wall): |grad C| h < SUPPORT_GRADIENT_MAX, grad C =
 sum_j V_j grad_i W_ij over every alive neighbour (the lattice's surface row has 0.56, the row
 below it 0.034), and rho* >= SUPPORT_DENSITY_FLOOR rho0 (a lone particle's grad C vanishes
-too).  The density test alone marks such water as Dirichlet points that jump about inside
+too).  A wall particle at a tank's waterline, most of its support wall, passes the test and
+stays wet; judging a wall beside surface fluid by its density alone was measured and not
+kept: Lobovsky's jumps 0.078-0.081 -> 0.095-0.102 rho g H, and sensor 4's rise 0.21 in T
+early (docs/notes/2026-12-25b_support_test_and_no_tension.md).  The density test alone marks such water as Dirichlet points that jump about inside
 the water from step to step: the far wall's pressure in Lobovsky's dam break jumped by 0.42
 rho g H RMS (docs/notes/2026-12-24f_wall_law_and_surface_test.md).  Water so unmarked can
 be pulled into tension by the solve; the bound p >= 0 (the no_tension choice) gives it
@@ -90,15 +91,13 @@ class FreeSurface:
         return gc
 
     @ti.func
-    def light(self, i, beside_surface) -> ti.i32:
-        """rho* < beta rho0 and, with the support test, a support that is not whole (or, for
-        `beside_surface`, whatever the support)."""
+    def light(self, i) -> ti.i32:
+        """rho* < beta rho0 and, with the support test, a support that is not whole."""
         res = 0
         if self.rho_star[i] < self.beta[None] * self.rho0[None]:
             res = 1
             if ti.static(self.support_test):
-                if beside_surface == 0 and \
-                        self.support_gradient(i).norm() * self.h[None] < SUPPORT_GRADIENT_MAX and \
+                if self.support_gradient(i).norm() * self.h[None] < SUPPORT_GRADIENT_MAX and \
                         self.rho_star[i] >= SUPPORT_DENSITY_FLOOR * self.rho0[None]:
                     res = 0
         return res
@@ -157,7 +156,7 @@ class FreeSurface:
         """Free surface: fluid with rho* < beta rho0 (p = 0, Dirichlet), with the support test
         only where its support is not whole (`light`).  A wall particle carries an unknown
         while a non-free-surface fluid particle is within 2h of it and it is not light
-        itself (the support test only where no free-surface fluid is within 2h)."""
+        itself."""
         h = self.h[None]
         self.n_fs[None] = 0
         for iq in range(self.N):
@@ -165,7 +164,7 @@ class FreeSurface:
             self.unknown[i] = 0
             self.free_surface[i] = 0
             if self.alive[i] == 1 and self.kind[i] == FLUID:
-                if self.light(i, 0) == 1:
+                if self.light(i) == 1:
                     self.free_surface[i] = 1
                     self.n_fs[None] += 1
                 else:
@@ -174,19 +173,14 @@ class FreeSurface:
             i = self.order[iq]
             if self.kind[i] == WALL:
                 wet = 0
-                beside_surface = 0
                 for k in range(self.nbr_count[i]):
                     j = self.nbr[i, k]
                     if self.kind[j] == FLUID and self.alive[j] == 1 and \
-                            (self.xs[i] - self.xs[j]).norm() < 2.0 * h:
-                        if self.wet_by_surface[None] == 1 or self.free_surface[j] == 0:
+                            (self.wet_by_surface[None] == 1 or self.free_surface[j] == 0):
+                        if (self.xs[i] - self.xs[j]).norm() < 2.0 * h:
                             wet = 1
-                        if self.free_surface[j] == 1:
-                            beside_surface = 1
                 # a wall particle at the waterline has a density deficit like a free-surface
                 # particle (fluid missing from its support): it is free surface too
-                # (the support test only where no surface fluid is near: a wall particle at
-                # the waterline has most of its support in the wall and can pass it)
-                if self.light(i, beside_surface) == 1:
+                if self.light(i) == 1:
                     wet = 0
                 self.unknown[i] = wet

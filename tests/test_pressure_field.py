@@ -486,11 +486,12 @@ def test_wall_hydrostatic_flux_supports_the_tank_at_the_first_step(ti_debug):
     # on the bed (dx 0.04, dt 0.004 s, the position correction's velocity solve) and falls at
     # 0.24 g dt; with the strip's flux 0.99 and 0.006 g dt (docs/notes/archive/pressure_field.md)
     def first_step(flux):
-        # (measured with p = 0 at the surface particles and their full gradient, the defaults
-        # when this was measured)
+        # (measured with p = 0 at the surface particles, their full gradient and the density
+        # test, the defaults when this was measured; with the support test the waterline's
+        # wall particles are wet and the bed stands at 1.024 at this first step)
         sol, s, ps = tank_solver(wall_hydrostatic_flux=flux, density_error_correction="position",
                                  free_surface_pressure="zero", surface_pressure_gradient="full",
-                                 fluid_contact=0.0,
+                                 fluid_contact=0.0, surface_test="density",
                                  courant=0.4, dt_max=0.004, surface_coef=0.0, error_cg_tol=0.01)
         sol.step(0.004)
         x, p, v = sol.x.to_numpy(), sol.p.to_numpy(), sol.v.to_numpy()
@@ -526,8 +527,10 @@ def test_dry_wall_value_under_an_extrapolated_surface(ti_debug):
     # p_w = max(0, sum_s W_ws (p_s + rho0 g (y_s - y_w)) / sum_s W_ws) over the free-surface
     # fluid s within 2h (Adami, Hu & Adams 2012, eq. 27), 0 without one; its dummies take
     # p_w; with "zero" every dry wall stays at 0.  Checked on the tank's side walls at the
-    # waterline (dry walls above the water, surface particles beside them).
-    sol, s, ps = tank_solver(free_surface_pressure="extrapolated")
+    # waterline (dry walls above the water, surface particles beside them) under the density
+    # test: the support test keeps the waterline's wall particles wet (most of their support
+    # is wall), so that there the tank has no dry wall that surface fluid touches
+    sol, s, ps = tank_solver(free_surface_pressure="extrapolated", surface_test="density")
     step_to_ppe(sol, 0.001)
     assert sol.solve_pressure(1e-10, 5000)[2]
     sol.ppe.dummy_pressure()

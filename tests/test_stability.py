@@ -235,6 +235,12 @@ def test_tank_one_step_map_surface_modes(gradient, consistent):
     init_taichi(arch="cpu", precision="f64", threads=1)
     rows = {} if consistent else {"wall_gravity_flux": False, "hydrostatic_consistency": False,
                                   "gradient_renormalisation": False}
+    # the full gradient's cases under the density test, as they were measured (the paper's
+    # surface); with the support test their largest static eigenvalue is 1.0030 (not
+    # consistent) and 1.00087 (consistent), both still above 1; the normal gradient's case
+    # (the isph scheme) runs its defaults
+    if gradient == "full":
+        rows = {**rows, "surface_test": "density"}
     prm = SolverParams(**{**solver_arguments(s), "surface_pressure_gradient": gradient, **rows})
     solver = ISPHSolver(sc.create_particles(s), prm)
     dt = 0.003
