@@ -340,10 +340,11 @@ def test_papers_step_pressure_does_not_ring_between_snapshots(tmp_path):
 def test_far_wall_pressure_is_steady_after_the_impact(tmp_path):
     # Bound: Lobovsky et al. (2014)'s dam break at its defaults (H = 0.3 m, H/50, one thread):
     # the four far-wall probes' RMS about their running mean (0.2 in T) over 3 <= T <= 5.5
-    # measured 0.078 / 0.081 / 0.081 / 0.077 rho g H (0.42 / 0.41 / 0.38 / 0.22 with the
-    # density test and no bound: light water inside full water marked as surface); the rise
-    # times 2.425 / 2.514 / 2.878 against the measured 2.427 / 2.532 / 2.912; sensor 1's
-    # impact peak 3.26 against the measured 2.84 (4.31 before).  Bounds with a margin
+    # measured 0.081 / 0.081 / 0.079 / 0.083 rho g H (0.42 / 0.41 / 0.38 / 0.22 with the
+    # density test and no bound: light water inside full water marked as surface; seeds 1
+    # and 2 of the bound's first form 0.074-0.097); the rise times 2.425 / 2.514 / 2.960
+    # against the measured 2.427 / 2.532 / 2.912; sensor 1's impact peak 3.20 against the
+    # measured 2.84 (4.31 before; the seeds 3.20-3.60).  Bounds with a margin
     from app.runner import run_scene
     from scenes import get_scene
     sc = get_scene("lobovsky2014")
