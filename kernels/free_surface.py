@@ -9,12 +9,13 @@ support is whole is water that the step left a few per cent light, not a surface
 its unknown (fluid) or stays wet (wall): |grad C| h < SUPPORT_GRADIENT_MAX, grad C =
 sum_j V_j grad_i W_ij over every alive neighbour (the lattice's surface row has 0.56, the row
 below it 0.034), and rho* >= SUPPORT_DENSITY_FLOOR rho0 (a lone particle's grad C vanishes
-too).  A wall particle at a tank's waterline, most of its support wall, passes the test and
-stays wet; judging a wall beside surface fluid by its density alone was measured and not
-kept: Lobovsky's jumps 0.078-0.081 -> 0.095-0.102 rho g H, and sensor 4's rise 0.21 in T
-early (docs/notes/2026-12-25b_support_test_and_no_tension.md).  The density test alone marks such water as Dirichlet points that jump about inside
+too).  The density test alone marks such water as Dirichlet points that jump about inside
 the water from step to step: the far wall's pressure in Lobovsky's dam break jumped by 0.42
-rho g H RMS (docs/notes/2026-12-24f_wall_law_and_surface_test.md).  Water so unmarked can
+rho g H RMS (docs/notes/2026-12-24f_wall_law_and_surface_test.md).  A wall particle at a
+tank's waterline, most of its support wall, passes the test and stays wet; judging a wall
+beside surface fluid by its density alone was measured and not kept: Lobovsky's jumps
+0.078-0.081 -> 0.095-0.102 rho g H, and sensor 4's rise 0.21 in T early
+(docs/notes/2026-12-25b_support_test_and_no_tension.md).  Water so unmarked can
 be pulled into tension by the solve; the bound p >= 0 (the no_tension choice) gives it
 p = 0 where it would be (kernels/linear_solver.py, solve_bounded).
 

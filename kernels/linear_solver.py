@@ -390,22 +390,19 @@ class ConjugateGradient:
         (see the module's docstring), at most `rounds` further solves (each warm; the second
         lane stops at its warm start).  Returns (the lanes of solve(), the first lane's
         residual and convergence those of the last solve; the CG iterations the rounds
-        added; the rounds; whether the set settled)."""
+        added; the rounds)."""
         self._clear_clamp()
         lanes = self.solve(tol, max_iter, err_tol=err_tol)
         bb = float(self._cg_result().to_numpy()[3, 0])
         delta = tol * math.sqrt(max(bb, 0.0))
         eps = tol * self._largest_fluid_pressure()
-        extra, n, settled = 0, 0, False
-        while n < rounds:
-            if self._update_active_set(delta, eps) == 0:
-                settled = True
-                break
+        extra, n = 0, 0
+        while n < rounds and self._update_active_set(delta, eps) > 0:
             it, res, ok = self.solve(tol, max_iter, err_tol=1e30)[0]
             lanes[0] = (lanes[0][0], res, ok)     # the residual of the last solve
             extra += it
             n += 1
-        return lanes, extra, n, settled
+        return lanes, extra, n
 
     def true_residual(self) -> float:
         """|b - A p| / |b| of the first lane, recomputed from scratch (tests)."""

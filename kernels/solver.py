@@ -304,7 +304,7 @@ class ISPHSolver:
         err_tol = self.params.error_cg_tol or tol
         self.last_bound_rounds = 0
         if self.params.no_tension:
-            lanes, extra, self.last_bound_rounds, _ = self.linear_solver.solve_bounded(
+            lanes, extra, self.last_bound_rounds = self.linear_solver.solve_bounded(
                 tol, max_iter, err_tol=err_tol, rounds=self.params.no_tension_rounds)
         else:
             lanes, extra = self.linear_solver.solve(tol, max_iter, err_tol=err_tol), 0
